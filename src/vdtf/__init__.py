@@ -1,0 +1,79 @@
+"""vdtf: visibility-driven transfer functions on the GPU.
+
+An implementation of Correa & Ma, "Visibility-Driven Transfer Functions" (PacificVis 2009):
+render a volume with view-aligned slices, measure how visible each scalar value is in the image
+(the visibility histogram), and fit a Gaussian-mixture opacity transfer function so that the values
+a user cares about become visible.
+
+``import vdtf`` creates no OpenGL context and imports no GL module: the GPU renderer
+(:class:`vdtf.Renderer`) and the heavier modules load on first use.
+"""
+
+from importlib import import_module as _import_module
+
+from .camera import Camera
+from .histogram import VisibilityHistogram
+from .transfer import (
+    Box,
+    GaussianMixture,
+    PiecewiseLinear,
+    Sum,
+    TransferFunction,
+    Triangle,
+)
+from .volume import Volume
+
+__version__ = "0.1.0"
+
+# name -> (module, attribute or None for the module itself)
+_LAZY = {
+    "read": ("vdtf.io", "read"),
+    "Renderer": ("vdtf.gl.renderer", "Renderer"),
+    "optimize": ("vdtf.optimize", "optimize"),
+    "explore": ("vdtf.optimize", "explore"),
+    "reference": ("vdtf.reference", None),
+    "energy": ("vdtf.energy", None),
+    "datasets": ("vdtf.datasets", None),
+    "plot": ("vdtf.plot", None),
+    "interop": ("vdtf.interop", None),
+    "widgets": ("vdtf.widgets", None),
+    "io": ("vdtf.io", None),
+    "transfer": ("vdtf.transfer", None),
+    "volume": ("vdtf.volume", None),
+    "camera": ("vdtf.camera", None),
+}
+
+
+def __getattr__(name):
+    try:
+        module, attr = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'vdtf' has no attribute {name!r}") from None
+    mod = _import_module(module)
+    value = mod if attr is None else getattr(mod, attr)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
+
+__all__ = [
+    "Box",
+    "Camera",
+    "GaussianMixture",
+    "PiecewiseLinear",
+    "Renderer",
+    "Sum",
+    "TransferFunction",
+    "Triangle",
+    "VisibilityHistogram",
+    "Volume",
+    "datasets",
+    "energy",
+    "explore",
+    "optimize",
+    "read",
+    "reference",
+]

@@ -1,0 +1,376 @@
+"""Cameras: where the volume is seen from (DESIGN §2, "Sampling").
+
+A :class:`Camera` is either *concrete* (built by :meth:`Camera.look_at`, in world units) or an
+*orbit* about the volume's centre (built by :meth:`Camera.orbit`), which is placed once the volume
+is known: :meth:`Camera.resolve` turns it into a concrete camera. Renderers call ``resolve``
+themselves, so the same orbit camera can be used for many volumes.
+
+Pixel ``(row, col)`` of an ``(H, W)`` image is row 0 at the top, like a numpy image. Its ray
+passes through the pixel centre: in normalized device coordinates ``x = 2(col + ½)/W − 1`` and
+``y = 1 − 2(row + ½)/H``. A perspective ray leaves the eye along
+``normalize(f + x·tan(fov/2)·(W/H)·r + y·tan(fov/2)·u)`` (``fov`` is the vertical field of
+view); an orthographic ray leaves ``eye + x·(height·W/H)/2·r + y·height/2·u`` along ``f``.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+
+__all__ = ["Camera"]
+
+_PROJECTIONS = ("perspective", "orthographic")
+
+
+def _vec3(value, name):
+    try:
+        arr = np.array(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be 3 numbers (x, y, z), got {value!r}") from None
+    if arr.size != 3:
+        raise ValueError(f"{name} must be 3 numbers (x, y, z), got {value!r}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return arr
+
+
+def _size(size):
+    if isinstance(size, numbers.Integral):
+        size = (size, size)
+    try:
+        w, h = size
+    except (TypeError, ValueError):
+        raise TypeError(f"size must be (width, height) in pixels, got {size!r}") from None
+    out = []
+    for v in (w, h):
+        if isinstance(v, bool) or not isinstance(v, (numbers.Integral, np.integer)):
+            if isinstance(v, numbers.Real) and float(v).is_integer():
+                v = int(v)
+            else:
+                raise TypeError(f"size must be two positive integers (width, height), got {size!r}")
+        if v <= 0:
+            raise ValueError(f"size must be two positive integers (width, height), got {size!r}")
+        if v > 16384:
+            raise ValueError(f"size {size!r} is too large: at most 16384 pixels per side")
+        out.append(int(v))
+    return tuple(out)
+
+
+def _angle(value, name):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number of degrees, got {value!r}")
+    return float(value)
+
+
+def _fov(fov):
+    fov = _angle(fov, "fov")
+    if not 0.0 < fov < 180.0:
+        raise ValueError(f"fov must lie in (0, 180) degrees, got {fov!r}")
+    return fov
+
+
+def _projection(projection):
+    if projection not in _PROJECTIONS:
+        raise ValueError(f"projection must be one of {_PROJECTIONS}, got {projection!r}")
+    return projection
+
+
+def _positive(value, name, allow_none=True):
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
+            or value <= 0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+class Camera:
+    """A pinhole (perspective) or orthographic camera.
+
+    Build one with :meth:`look_at` (world units) or :meth:`orbit` (angles about the volume's
+    centre). The constructor is not meant to be called directly.
+
+    Attributes
+    ----------
+    projection : {"perspective", "orthographic"}
+    size : tuple of int
+        ``(width, height)`` in pixels.
+    fov : float
+        Vertical field of view in degrees (perspective).
+    height : float or None
+        Height of the orthographic view in world units (``None``: frame the volume).
+    eye, target, up : ndarray or None
+        World-space placement of a concrete camera (``None`` for an unresolved orbit).
+    """
+
+    def __init__(self, *, projection, size, fov, height=None, eye=None, target=None, up=None,
+                 azimuth=None, elevation=None, distance=None):
+        self.projection = _projection(projection)
+        self.size = _size(size)
+        self.fov = _fov(fov)
+        self.height = _positive(height, "height")
+        self.azimuth = azimuth
+        self.elevation = elevation
+        self.distance = distance
+        if eye is None:
+            self.eye = self.target = self.up = None
+            return
+        self.eye = _vec3(eye, "eye")
+        self.target = _vec3(target, "target")
+        up = _vec3(up, "up")
+        f = self.target - self.eye
+        n = np.linalg.norm(f)
+        if n == 0.0:
+            raise ValueError(f"eye and target must differ, both are {self.eye.tolist()}")
+        f = f / n
+        un = np.linalg.norm(up)
+        if un == 0.0:
+            raise ValueError("up must be a non-zero vector, got (0, 0, 0)")
+        r = np.cross(f, up / un)
+        rn = np.linalg.norm(r)
+        if rn < 1e-9:
+            raise ValueError(f"up {up.tolist()} is parallel to the view direction {f.tolist()}; "
+                             "choose another up vector")
+        r = r / rn
+        self.up = np.cross(r, f)
+        self._forward = f
+        self._right = r
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def look_at(cls, eye, target, up=(0, 0, 1), projection="orthographic", height=None, fov=30,
+                size=(256, 256)):
+        """A camera at ``eye`` looking at ``target`` (world units).
+
+        Parameters
+        ----------
+        eye, target : array_like, shape (3,)
+            Positions ``(x, y, z)`` in world units.
+        up : array_like, shape (3,)
+            Approximate up direction; it is made orthogonal to the view direction.
+        projection : {"orthographic", "perspective"}
+        height : float, optional
+            Height of the orthographic view in world units; ``None`` frames the whole volume
+            when the camera is resolved against it.
+        fov : float
+            Vertical field of view in degrees, for perspective.
+        size : (int, int)
+            ``(width, height)`` of the image in pixels.
+
+        Examples
+        --------
+        >>> cam = Camera.look_at((0, -100, 0), (0, 0, 0), size=(64, 32))
+        >>> cam.forward
+        array([0., 1., 0.])
+        """
+        return cls(projection=projection, size=size, fov=fov, height=height, eye=eye,
+                   target=target, up=up)
+
+    @classmethod
+    def orbit(cls, azimuth=30, elevation=20, distance=None, projection="perspective", fov=30,
+              size=(256, 256), height=None):
+        """A camera on a sphere about the volume's centre, looking at the centre.
+
+        The eye sits at ``centre + distance·(cos e·cos a, cos e·sin a, sin e)`` for azimuth ``a``
+        and elevation ``e`` (degrees); world ``z`` is up at ``e = 0`` and the up vector turns
+        with the elevation, so straight-down views are well defined.
+
+        Parameters
+        ----------
+        azimuth, elevation : float
+            Degrees.
+        distance : float, optional
+            Distance from the centre in world units. ``None`` frames the whole volume: for
+            perspective the bounding sphere just fits the narrower field of view; for
+            orthographic the eye sits outside the bounding sphere and ``height`` frames it.
+        projection : {"perspective", "orthographic"}
+        fov : float
+            Vertical field of view in degrees (perspective).
+        size : (int, int)
+            ``(width, height)`` in pixels.
+        height : float, optional
+            Orthographic view height in world units (``None``: frame the volume).
+
+        Examples
+        --------
+        >>> import numpy as np, vdtf
+        >>> vol = vdtf.Volume(np.zeros((2, 2, 2), np.uint8))
+        >>> cam = Camera.orbit(azimuth=0, elevation=0, size=(8, 8)).resolve(vol)
+        >>> np.round(cam.forward, 12)
+        array([-1., -0., -0.])
+        """
+        az = _angle(azimuth, "azimuth")
+        el = _angle(elevation, "elevation")
+        distance = _positive(distance, "distance")
+        return cls(projection=projection, size=size, fov=fov, height=height, azimuth=az,
+                   elevation=el, distance=distance)
+
+    @property
+    def is_orbit(self) -> bool:
+        """True for an orbit camera that has not been placed yet."""
+        return self.eye is None
+
+    def resolve(self, volume) -> "Camera":
+        """The concrete camera for ``volume`` (orbit placement, ``height=None`` framing).
+
+        A concrete camera with a given height is returned unchanged.
+        """
+        lo, hi = (np.asarray(b, dtype=np.float64) for b in volume.bounds)
+        centre = 0.5 * (lo + hi)
+        radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-12)
+        w, h = self.size
+        aspect = w / h
+        height = self.height
+        if height is None:
+            height = 2.0 * radius * max(1.0, 1.0 / aspect)
+        if not self.is_orbit:
+            if self.projection == "orthographic" and self.height is None:
+                return self._replace(height=height)
+            return self
+        a = math.radians(self.azimuth)
+        e = math.radians(self.elevation)
+        direction = np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
+        up = np.array([-math.sin(e) * math.cos(a), -math.sin(e) * math.sin(a), math.cos(e)])
+        distance = self.distance
+        if distance is None:
+            if self.projection == "perspective":
+                half_v = math.radians(self.fov) / 2.0
+                half_h = math.atan(math.tan(half_v) * aspect)
+                distance = radius / math.sin(min(half_v, half_h))
+            else:
+                distance = 2.0 * radius
+        eye = centre + distance * direction
+        return Camera(projection=self.projection, size=self.size, fov=self.fov,
+                      height=height if self.projection == "orthographic" else self.height,
+                      eye=eye, target=centre, up=up)
+
+    def _replace(self, **changes):
+        kw = dict(projection=self.projection, size=self.size, fov=self.fov, height=self.height,
+                  eye=self.eye, target=self.target, up=self.up, azimuth=self.azimuth,
+                  elevation=self.elevation, distance=self.distance)
+        kw.update(changes)
+        return Camera(**kw)
+
+    def with_size(self, size) -> "Camera":
+        """The same camera with another image size ``(width, height)``."""
+        return self._replace(size=size)
+
+    # ------------------------------------------------------------------ geometry
+    def _need_concrete(self):
+        if self.is_orbit:
+            raise ValueError("this orbit camera is not placed yet: call camera.resolve(volume)")
+
+    @property
+    def forward(self) -> np.ndarray:
+        """Unit view direction (world)."""
+        self._need_concrete()
+        return self._forward.copy()
+
+    @property
+    def right(self) -> np.ndarray:
+        """Unit vector to the image's right (world)."""
+        self._need_concrete()
+        return self._right.copy()
+
+    @property
+    def aspect(self) -> float:
+        """Width over height."""
+        return self.size[0] / self.size[1]
+
+    def pixel_ndc(self):
+        """Normalized device coordinates ``(x, y)`` of the pixel centres, each ``(H, W)``."""
+        w, h = self.size
+        x = (2.0 * (np.arange(w) + 0.5) / w - 1.0)[None, :]
+        y = (1.0 - 2.0 * (np.arange(h) + 0.5) / h)[:, None]
+        return np.broadcast_to(x, (h, w)), np.broadcast_to(y, (h, w))
+
+    def rays(self):
+        """Ray origins and unit directions through every pixel centre, each ``(H, W, 3)``.
+
+        For perspective every origin is the eye; for orthographic the origins lie on the plane
+        through the eye perpendicular to :attr:`forward`.
+        """
+        self._need_concrete()
+        x, y = self.pixel_ndc()
+        f, r, u = self._forward, self._right, self.up
+        if self.projection == "perspective":
+            t = math.tan(math.radians(self.fov) / 2.0)
+            d = f + (x[..., None] * (t * self.aspect)) * r + (y[..., None] * t) * u
+            d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+            o = np.broadcast_to(self.eye, d.shape)
+            return o, d
+        if self.height is None:
+            raise ValueError("orthographic camera without height: call camera.resolve(volume)")
+        hh = self.height / 2.0
+        o = self.eye + (x[..., None] * (hh * self.aspect)) * r + (y[..., None] * hh) * u
+        d = np.broadcast_to(f, o.shape)
+        return o, d
+
+    def view_matrix(self) -> np.ndarray:
+        """4×4 world-to-eye matrix (OpenGL convention: the camera looks down −z)."""
+        self._need_concrete()
+        m = np.eye(4)
+        m[0, :3] = self._right
+        m[1, :3] = self.up
+        m[2, :3] = -self._forward
+        m[:3, 3] = -m[:3, :3] @ self.eye
+        return m
+
+    def projection_matrix(self, near=0.01, far=1000.0) -> np.ndarray:
+        """4×4 OpenGL projection matrix for the given clip distances."""
+        near = _positive(near, "near", allow_none=False)
+        far = _positive(far, "far", allow_none=False)
+        if far <= near:
+            raise ValueError(f"far must exceed near, got near={near}, far={far}")
+        m = np.zeros((4, 4))
+        if self.projection == "perspective":
+            t = 1.0 / math.tan(math.radians(self.fov) / 2.0)
+            m[0, 0] = t / self.aspect
+            m[1, 1] = t
+            m[2, 2] = -(far + near) / (far - near)
+            m[2, 3] = -2.0 * far * near / (far - near)
+            m[3, 2] = -1.0
+        else:
+            if self.height is None:
+                raise ValueError("orthographic camera without height: call camera.resolve(volume)")
+            hh = self.height / 2.0
+            m[0, 0] = 1.0 / (hh * self.aspect)
+            m[1, 1] = 1.0 / hh
+            m[2, 2] = -2.0 / (far - near)
+            m[2, 3] = -(far + near) / (far - near)
+            m[3, 3] = 1.0
+        return m
+
+    # ------------------------------------------------------------------ misc
+    def to_dict(self) -> dict:
+        """A JSON-ready description (orbit parameters or placement)."""
+        d = {"projection": self.projection, "size": list(self.size), "fov": self.fov,
+             "height": self.height}
+        if self.is_orbit:
+            d.update(azimuth=self.azimuth, elevation=self.elevation, distance=self.distance)
+        else:
+            d.update(eye=self.eye.tolist(), target=self.target.tolist(), up=self.up.tolist())
+        return d
+
+    @classmethod
+    def from_dict(cls, d) -> "Camera":
+        """Inverse of :meth:`to_dict`."""
+        d = dict(d)
+        if "eye" in d:
+            return cls.look_at(d["eye"], d["target"], up=d.get("up", (0, 0, 1)),
+                               projection=d.get("projection", "orthographic"),
+                               height=d.get("height"), fov=d.get("fov", 30),
+                               size=d.get("size", (256, 256)))
+        return cls.orbit(azimuth=d.get("azimuth", 30), elevation=d.get("elevation", 20),
+                         distance=d.get("distance"), projection=d.get("projection", "perspective"),
+                         fov=d.get("fov", 30), size=d.get("size", (256, 256)),
+                         height=d.get("height"))
+
+    def __repr__(self):
+        if self.is_orbit:
+            return (f"Camera.orbit(azimuth={self.azimuth}, elevation={self.elevation}, "
+                    f"distance={self.distance}, projection={self.projection!r}, size={self.size})")
+        return (f"Camera.look_at(eye={self.eye.tolist()}, target={self.target.tolist()}, "
+                f"projection={self.projection!r}, size={self.size})")

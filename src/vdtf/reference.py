@@ -1,0 +1,367 @@
+"""The float64 numpy reference renderer: the oracle for every GPU result.
+
+It follows DESIGN §2 literally and simply, one slice at a time, vectorized over pixels:
+
+* samples from :func:`vdtf.sampling.plan_slices` (view-aligned planes, pixel-centre rays, only
+  samples inside the box);
+* trilinear (``"linear"``) or ``"nearest"`` interpolation with clamp to edge, in the data's own
+  units; NaN voxels make a sample empty, ±inf voxels count as the ends of the value range;
+* classification ``b = min(floor(v'·N), N − 1)``, ``α = 1 − (1 − A[b])^(Δs/(u·cos θ))``;
+* front-to-back compositing: ``c_k = T_k·α_k`` goes to bin ``b_k`` (paper eq. 4), and
+  ``T_{k+1} = T_k·(1 − α_k)``.
+
+The same loop gives the image (:func:`render`), the visibility histogram
+(:func:`visibility_histogram`) and the exact gradient of the visibility energy by the adjoint
+sweep of DESIGN §4 (:func:`visibility_gradient`). Nothing here knows of OpenGL.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .histogram import VisibilityHistogram
+from .sampling import (check_bins, check_interpolation, extinction, opacity_table,
+                       plan_slices)
+from .volume import Volume
+
+__all__ = ["render", "visibility_histogram", "visibility_gradient", "VisibilityGradient",
+           "samples", "OPACITY_CLAMP"]
+
+#: Largest opacity used in ``∂τ/∂A = r/(1 − A)`` (DESIGN §4): keeps the gradient finite at A = 1.
+OPACITY_CLAMP = 1.0 - 1e-6
+
+
+def _check_volume(volume):
+    if not isinstance(volume, Volume):
+        raise TypeError(f"volume must be a vdtf.Volume, got {type(volume).__name__}")
+    return volume
+
+
+def _interpolate(volume, c, interpolation):
+    """Raw data values (float64) at voxel coordinates ``c`` ``(M, 3)`` ordered (x, y, z)."""
+    data = volume.data
+    nz, ny, nx = data.shape
+    flat = data.reshape(-1)
+    n = np.array([nx, ny, nz])
+    if interpolation == "nearest":
+        i = np.minimum(np.floor(c + 0.5).astype(np.int64), n - 1)
+        v = flat[(i[:, 2] * ny + i[:, 1]) * nx + i[:, 0]].astype(np.float64)
+        return _finite_ends(volume, v)
+    i0 = np.minimum(np.floor(c).astype(np.int64), n - 2)
+    f = c - i0
+    base = (i0[:, 2] * ny + i0[:, 1]) * nx + i0[:, 0]
+    sx, sy, sz = 1, nx, nx * ny
+
+    def g(off):
+        return _finite_ends(volume, flat[base + off].astype(np.float64))
+
+    fx, fy, fz = f[:, 0], f[:, 1], f[:, 2]
+
+    def mix(a, b, t):
+        return a * (1.0 - t) + b * t
+
+    c00 = mix(g(0), g(sx), fx)
+    c10 = mix(g(sy), g(sy + sx), fx)
+    c01 = mix(g(sz), g(sz + sx), fx)
+    c11 = mix(g(sz + sy), g(sz + sy + sx), fx)
+    return mix(mix(c00, c10, fy), mix(c01, c11, fy), fz)
+
+
+def _finite_ends(volume, v):
+    if volume.has_nonfinite:
+        lo, hi = volume.value_range
+        v = np.where(np.isposinf(v), hi, v)
+        v = np.where(np.isneginf(v), lo, v)
+    return v
+
+
+def samples(volume, plan, bins, interpolation="linear"):
+    """Iterate over the samples of ``plan``, slice by slice, front to back.
+
+    Yields
+    ------
+    pix : ndarray of int64
+        Flat pixel indices (row-major over ``(H, W)``) of the slice's samples that lie inside the
+        box and are not NaN.
+    b : ndarray of int64
+        Their bins.
+    r : ndarray of float64
+        Their step ratio ``Δs/(u·cos θ)`` (the exponent of the opacity correction).
+    """
+    cam = plan.camera
+    if plan.empty:
+        return
+    o, d = cam.rays()
+    o = o.reshape(-1, 3)
+    d = d.reshape(-1, 3)
+    cos = d @ cam.forward
+    spacing = np.asarray(volume.spacing, dtype=np.float64)
+    origin = np.asarray(volume.origin, dtype=np.float64)
+    nmax = np.array(volume.dims, dtype=np.float64) - 1.0
+    # voxel coordinates along a ray as a function of depth z: c(z) = a + g·z
+    a = (o - origin) / spacing
+    g = d / (cos[:, None] * spacing)
+    ratio = plan.ds / (cos * plan.unit)
+    # conservative depth interval per pixel where the ray is inside the box (prefilter only)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0 = (0.0 - a) / g
+        t1 = (nmax - a) / g
+    lo = np.where(g != 0, np.minimum(t0, t1), np.where((a >= 0) & (a <= nmax), -np.inf, np.inf))
+    hi = np.where(g != 0, np.maximum(t0, t1), np.where((a >= 0) & (a <= nmax), np.inf, -np.inf))
+    zlo = lo.max(axis=1)
+    zhi = hi.min(axis=1)
+    pad = 1e-9 * (abs(plan.d0) + plan.ds * plan.slices + 1.0)
+    zlo -= pad
+    zhi += pad
+    keep = np.flatnonzero(zhi >= zlo)
+    a, g, ratio, zlo, zhi = a[keep], g[keep], ratio[keep], zlo[keep], zhi[keep]
+    lo_v, hi_v = volume.value_range
+    span = hi_v - lo_v
+    for z in plan.depths:
+        sel = np.flatnonzero((z >= zlo) & (z <= zhi))
+        if sel.size == 0:
+            yield _EMPTY_I, _EMPTY_I, _EMPTY_F
+            continue
+        c = a[sel] + g[sel] * z
+        inside = np.all((c >= 0.0) & (c <= nmax), axis=1)
+        sel = sel[inside]
+        c = c[inside]
+        v = _interpolate(volume, c, interpolation)
+        ok = ~np.isnan(v)
+        sel = sel[ok]
+        vn = np.clip((v[ok] - lo_v) / span, 0.0, 1.0)
+        b = np.minimum(np.floor(vn * bins).astype(np.int64), bins - 1)
+        yield keep[sel], b, ratio[sel]
+
+
+_EMPTY_I = np.zeros(0, dtype=np.int64)
+_EMPTY_F = np.zeros(0, dtype=np.float64)
+
+
+def _setup(volume, tf, camera, bins, slices, interpolation, opacity_unit):
+    _check_volume(volume)
+    bins = check_bins(bins)
+    check_interpolation(interpolation)
+    plan = plan_slices(volume, camera, slices, opacity_unit)
+    a = opacity_table(tf, bins)
+    return bins, plan, a, extinction(a)
+
+
+def _forward(volume, plan, bins, interpolation, ext, colours=None, weights=None):
+    """One front-to-back sweep: VH, per-pixel alpha, optional colour and weighted sum."""
+    w, h = plan.camera.size
+    npix = w * h
+    T = np.ones(npix)
+    alpha = np.zeros(npix)
+    vh = np.zeros(bins)
+    rgb = np.zeros((npix, 3)) if colours is not None else None
+    lw = np.zeros(npix) if weights is not None else None
+    count = 0
+    for pix, b, r in samples(volume, plan, bins, interpolation):
+        if pix.size == 0:
+            continue
+        count += pix.size
+        e = ext[b] * r
+        c = T[pix] * -np.expm1(-e)
+        T[pix] *= np.exp(-e)
+        alpha[pix] += c
+        vh += np.bincount(b, weights=c, minlength=bins)
+        if rgb is not None:
+            rgb[pix] += c[:, None] * colours[b]
+        if lw is not None:
+            lw[pix] += weights[b] * c
+    return vh, alpha, rgb, lw, count
+
+
+def _info(plan, count, interpolation):
+    return {"slices": plan.slices, "slice_spacing": plan.ds, "first_depth": plan.d0,
+            "opacity_unit": plan.unit, "samples": int(count), "interpolation": interpolation,
+            "size": plan.camera.size}
+
+
+def visibility_histogram(volume, tf, camera, *, bins=256, slices=256, interpolation="linear",
+                         opacity_unit=None, method=None):
+    """The visibility histogram of ``volume`` under ``tf`` seen by ``camera`` (paper eq. 4).
+
+    Parameters
+    ----------
+    volume : Volume
+    tf : TransferFunction or array_like of shape (bins,)
+        Opacity transfer function (or the opacity table ``A`` itself).
+    camera : Camera
+    bins : int
+        Number of histogram bins ``N`` (>= 2).
+    slices : int
+        Number of view-aligned slices (>= 1).
+    interpolation : {"linear", "nearest"}
+    opacity_unit : float, optional
+        Opacity unit distance ``u`` (default: smallest voxel spacing).
+    method : None or "reference"
+        Accepted so that calls can be swapped with :meth:`vdtf.Renderer.visibility_histogram`.
+
+    Returns
+    -------
+    VisibilityHistogram
+        float64 ``values`` in pixel units: ``values.sum()`` is the summed alpha of
+        :func:`render` for the same inputs.
+
+    Notes
+    -----
+    ``VH[b] = Σ_pixels Σ_{k: b_k = b} T_k·α_k`` (paper eq. 2 discretized as eq. 4).
+
+    Examples
+    --------
+    >>> import vdtf
+    >>> vol = vdtf.datasets.box((8, 8, 8), value=1.0)
+    >>> tf = vdtf.GaussianMixture([1.0], [0.1], [0.5])
+    >>> cam = vdtf.Camera.orbit(0, 0, projection="orthographic", size=(16, 16))
+    >>> vh = visibility_histogram(vol, tf, cam, bins=8, slices=32)
+    >>> bool(vh.values[-1] > 0 and vh.values[0] == 0)
+    True
+    """
+    if method not in (None, "reference"):
+        raise ValueError(f"the reference has only method='reference', got {method!r}")
+    bins, plan, _, ext = _setup(volume, tf, camera, bins, slices, interpolation, opacity_unit)
+    vh, _, _, _, count = _forward(volume, plan, bins, interpolation, ext)
+    return VisibilityHistogram(vh, volume.value_range, method="reference", tf=tf, volume=volume,
+                               info=_info(plan, count, interpolation))
+
+
+def render(volume, tf, camera, *, slices=256, colormap=None, bins=256, interpolation="linear",
+           opacity_unit=None, background=None):
+    """Render ``volume`` front to back; float64 ``(H, W, 4)`` premultiplied RGBA.
+
+    Row 0 is the top of the image. ``rgb = Σ_k c_k·C[b_k]`` and ``alpha = Σ_k c_k`` with
+    ``c_k = T_k·α_k`` (DESIGN §2), so ``alpha.sum()`` equals the VH's total. With a
+    ``background`` colour ``(r, g, b)`` the image is composited over it
+    (``rgb += (1 − alpha)·background``; alpha is unchanged).
+
+    Parameters
+    ----------
+    volume, tf, camera, slices, bins, interpolation, opacity_unit
+        As :func:`visibility_histogram`.
+    colormap : str or array_like, optional
+        Colour map name or ``(M, 3)`` array; default: the TF's own ``colormap`` or
+        ``"viridis"``.
+    background : sequence of 3 floats, optional
+    """
+    from .transfer import colormap_table
+
+    bins, plan, _, ext = _setup(volume, tf, camera, bins, slices, interpolation, opacity_unit)
+    cmap = colormap if colormap is not None else (getattr(tf, "colormap", None) or "viridis")
+    colours = colormap_table(cmap, bins)
+    _, alpha, rgb, _, _ = _forward(volume, plan, bins, interpolation, ext, colours=colours)
+    w, h = plan.camera.size
+    img = np.concatenate([rgb, alpha[:, None]], axis=1).reshape(h, w, 4)
+    if background is not None:
+        bg = np.asarray(background, dtype=np.float64).reshape(-1)
+        if bg.size != 3 or not np.all(np.isfinite(bg)):
+            raise ValueError(f"background must be 3 finite numbers (r, g, b), got {background!r}")
+        img[..., :3] += (1.0 - img[..., 3:4]) * bg
+    return img
+
+
+@dataclass
+class VisibilityGradient:
+    """Value and exact gradient of the importance-weighted visibility (DESIGN §4).
+
+    Attributes
+    ----------
+    histogram : VisibilityHistogram
+        The forward pass's VH.
+    value : float
+        ``Σ_b I[b]·VHn[b]`` (normalized) or ``Σ_b I[b]·VH[b]`` (raw). ``E_V = −value``.
+    grad_opacity : ndarray, shape (N,)
+        ``∂value/∂A[b]``.
+    normalized : bool
+    info : dict
+    """
+
+    histogram: VisibilityHistogram
+    value: float
+    grad_opacity: np.ndarray
+    normalized: bool
+    info: dict = field(default_factory=dict)
+
+
+def _weights_table(importance, bins, name="importance"):
+    from .transfer import TransferFunction
+
+    if isinstance(importance, TransferFunction):
+        return np.asarray(importance.opacity(bins), dtype=np.float64)
+    try:
+        w = np.array(importance, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a TransferFunction or an array of {bins} numbers, got "
+                        f"{type(importance).__name__}") from None
+    if w.shape != (bins,):
+        raise ValueError(f"{name} must have shape ({bins},) to match bins, got shape {w.shape}")
+    if not np.all(np.isfinite(w)):
+        raise ValueError(f"{name} must be finite")
+    return w
+
+
+def visibility_gradient(volume, tf, camera, importance, *, normalized=True, bins=256,
+                        slices=256, interpolation="linear", opacity_unit=None):
+    """``V = Σ_b I[b]·VH[b]`` (normalized or raw) and ``∂V/∂A`` by one adjoint sweep.
+
+    Parameters
+    ----------
+    volume, tf, camera, bins, slices, interpolation, opacity_unit
+        As :func:`visibility_histogram`.
+    importance : TransferFunction or array_like of shape (bins,)
+        The importance ``I`` (paper §4.1); ``E_V = −V`` with the normalized VH.
+    normalized : bool
+        Use the normalized VH (``VH/Σ VH``, the paper's E_V) or the raw VH.
+
+    Returns
+    -------
+    VisibilityGradient
+
+    Notes
+    -----
+    Along one ray with weights ``w_k`` (``I[b_k]`` raw, ``(I[b_k] − Ī)/S`` normalized, where
+    ``S = Σ VH`` and ``Ī = Σ I·VH/S``), ``L = Σ_k w_k·c_k`` and ``P_k = Σ_{i≤k} w_i·c_i``:
+    ``∂L/∂τ_k = w_k·T_{k+1} − (L − P_k)``, with ``τ_k = −ln(1 − α_k)`` and
+    ``∂τ_k/∂A[b] = r_k/(1 − A[b])``. ``A`` is clamped to :data:`OPACITY_CLAMP` in that
+    denominator only, so the forward value is exact and the gradient finite at ``A = 1``.
+    When nothing is visible (``S = 0``) the normalized value and gradient are 0.
+    """
+    bins, plan, a, ext = _setup(volume, tf, camera, bins, slices, interpolation, opacity_unit)
+    imp = _weights_table(importance, bins)
+    vh, alpha, _, li, count = _forward(volume, plan, bins, interpolation, ext, weights=imp)
+    hist = VisibilityHistogram(vh, volume.value_range, method="reference", tf=tf, volume=volume,
+                               info=_info(plan, count, interpolation))
+    total = float(vh.sum())
+    if normalized:
+        if total <= 0.0:
+            return VisibilityGradient(hist, 0.0, np.zeros(bins), True, {"visible": False})
+        ibar = float(imp @ vh) / total
+        w = (imp - ibar) / total
+        big_l = (li - ibar * alpha) / total
+        value = ibar
+    else:
+        w = imp
+        big_l = li
+        value = float(imp @ vh)
+    dtau_da = 1.0 / (1.0 - np.minimum(a, OPACITY_CLAMP))
+    w_px, h_px = plan.camera.size
+    T = np.ones(w_px * h_px)
+    P = np.zeros(w_px * h_px)
+    grad = np.zeros(bins)
+    for pix, b, r in samples(volume, plan, bins, interpolation):
+        if pix.size == 0:
+            continue
+        e = ext[b] * r
+        tk = T[pix]
+        c = tk * -np.expm1(-e)
+        wk = w[b]
+        P[pix] += wk * c
+        tn = tk * np.exp(-e)
+        T[pix] = tn
+        g_tau = wk * tn - (big_l[pix] - P[pix])
+        grad += np.bincount(b, weights=g_tau * r * dtau_da[b], minlength=bins)
+    return VisibilityGradient(hist, value, grad, normalized, {"visible": total > 0.0,
+                                                             "importance_mean": value})

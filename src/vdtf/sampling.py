@@ -1,0 +1,159 @@
+"""Where the samples are: the slice plan shared by the CPU reference and the GPU renderer.
+
+Both renderers take their samples from one :class:`SlicePlan`, so they sample exactly the same
+points (DESIGN §2, "Sampling"):
+
+* the slice planes are perpendicular to the camera's view direction ``f``; the *depth* of a point
+  ``p`` is ``(p − eye)·f``;
+* the planes cover the depth range of the volume's bounding box that lies in front of the eye
+  (``depth > 0``): ``[d0, d1]`` with ``d0 = max(min corner depth, 0)``, ``slices`` planes at
+  depths ``d0 + (k + ½)·Δs``, ``Δs = (d1 − d0)/slices``;
+* a pixel's sample on plane ``k`` is where the pixel's ray crosses that plane; it counts only if
+  it lies inside the box (voxel coordinates in ``[0, n − 1]`` on every axis);
+* the step along a ray is ``Δs / cos θ`` (``θ`` the angle between the ray and ``f``: 1 for
+  orthographic) and the opacity correction uses it, in units of the opacity unit ``u``.
+
+This module is numpy only.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+
+import numpy as np
+
+from .camera import Camera
+
+__all__ = ["SlicePlan", "plan_slices", "check_bins", "check_slices", "check_interpolation",
+           "opacity_table", "extinction", "INTERPOLATIONS"]
+
+INTERPOLATIONS = ("linear", "nearest")
+
+
+def _check_int(value, name, minimum, maximum=None):
+    if isinstance(value, bool) or not isinstance(value, (numbers.Integral, np.integer)):
+        raise TypeError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    value = int(value)
+    if value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{name} must be at most {maximum}, got {value}")
+    return value
+
+
+def check_bins(bins):
+    """Validate a bin count: an integer in [2, 65536]."""
+    return _check_int(bins, "bins", 2, 65536)
+
+
+def check_slices(slices):
+    """Validate a slice count: an integer in [1, 65536]."""
+    return _check_int(slices, "slices", 1, 65536)
+
+
+def check_interpolation(interpolation):
+    """Validate the sampling filter: ``"linear"`` (trilinear) or ``"nearest"``."""
+    if interpolation not in INTERPOLATIONS:
+        raise ValueError(f"interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}")
+    return interpolation
+
+
+def opacity_table(tf, bins):
+    """The opacity ``A[b]`` at the bin centres, float64 ``(N,)``.
+
+    ``tf`` is a :class:`~vdtf.transfer.TransferFunction` or an array of ``N`` opacities in
+    ``[0, 1]`` (then ``bins`` must equal ``N``).
+    """
+    from .transfer import TransferFunction
+
+    bins = check_bins(bins)
+    if isinstance(tf, TransferFunction):
+        a = np.asarray(tf.opacity(bins), dtype=np.float64)
+    else:
+        try:
+            a = np.array(tf, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise TypeError("tf must be a TransferFunction or an array of opacities, got "
+                            f"{type(tf).__name__}") from None
+        if a.ndim != 1 or a.size != bins:
+            raise ValueError(f"an opacity table given as tf must have shape ({bins},) to match "
+                             f"bins={bins}, got shape {a.shape}")
+        if not np.all(np.isfinite(a)) or a.min() < 0.0 or a.max() > 1.0:
+            raise ValueError("an opacity table given as tf must hold finite values in [0, 1]")
+    return a
+
+
+def extinction(opacity):
+    """Extinction per opacity unit, ``ε[b] = −ln(1 − A[b])`` (``inf`` where ``A = 1``).
+
+    A sample with step ratio ``r = step/u`` then has ``α = 1 − exp(−ε·r) =
+    1 − (1 − A)^r``, the opacity correction of DESIGN §2, computed without cancellation for tiny
+    ``A`` (``-expm1``) and without ``log(0)`` for ``A = 1``.
+    """
+    a = np.asarray(opacity, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        return -np.log1p(-a)
+
+
+@dataclass(frozen=True)
+class SlicePlan:
+    """The sampling of one (volume, camera, slices) triple; see the module docstring."""
+
+    camera: Camera
+    slices: int
+    d0: float
+    ds: float
+    unit: float
+    box_lo: np.ndarray
+    box_hi: np.ndarray
+
+    @property
+    def empty(self) -> bool:
+        """True when no part of the box lies in front of the camera."""
+        return not self.ds > 0.0
+
+    @property
+    def depths(self) -> np.ndarray:
+        """Depths of the slice planes, front to back, ``(slices,)``."""
+        return self.d0 + (np.arange(self.slices) + 0.5) * self.ds
+
+
+def plan_slices(volume, camera, slices=256, opacity_unit=None) -> SlicePlan:
+    """Place ``slices`` view-aligned planes across ``volume`` as seen by ``camera``.
+
+    Parameters
+    ----------
+    volume : Volume
+    camera : Camera
+        Orbit cameras are resolved against ``volume``.
+    slices : int
+        Number of planes (>= 1).
+    opacity_unit : float, optional
+        The distance ``u`` over which a voxel of opacity ``A`` blocks a fraction ``A``;
+        default: the smallest voxel spacing.
+
+    Returns
+    -------
+    SlicePlan
+    """
+    if not isinstance(camera, Camera):
+        raise TypeError(f"camera must be a vdtf.Camera, got {type(camera).__name__}")
+    slices = check_slices(slices)
+    cam = camera.resolve(volume)
+    if opacity_unit is None:
+        unit = float(np.min(volume.spacing))
+    else:
+        if isinstance(opacity_unit, bool) or not isinstance(opacity_unit, numbers.Real) \
+                or not math.isfinite(opacity_unit) or opacity_unit <= 0:
+            raise ValueError(f"opacity_unit must be a finite distance > 0, got {opacity_unit!r}")
+        unit = float(opacity_unit)
+    lo, hi = (np.asarray(b, dtype=np.float64) for b in volume.bounds)
+    corners = np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]]
+                        for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    depth = (corners - cam.eye) @ cam.forward
+    d0 = max(float(depth.min()), 0.0)
+    d1 = float(depth.max())
+    ds = (d1 - d0) / slices if d1 > d0 else 0.0
+    return SlicePlan(camera=cam, slices=slices, d0=d0, ds=ds, unit=unit, box_lo=lo, box_hi=hi)
