@@ -1,0 +1,650 @@
+"""The scalar volume: a 3-D array on a uniform grid, with the value range used for classification.
+
+Conventions (DESIGN §2): ``Volume.data`` is indexed ``[z, y, x]`` (C order, x fastest in memory);
+``spacing`` and ``origin`` are given as ``(x, y, z)`` in world units, as in pyvista/VTK; voxel
+centres sit at ``origin + index·spacing`` and the box spans ``[origin, origin + (n − 1)·spacing]``
+on each axis. The normalized value of a sample is ``v' = clip((v − lo)/(hi − lo), 0, 1)`` and its
+bin is ``b = min(floor(v'·N), N − 1)``.
+
+This module needs numpy only; pyvista is imported inside :meth:`Volume.from_pyvista` and
+:meth:`Volume.to_pyvista`.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+__all__ = ["Volume"]
+
+# Number of voxels handled at a time by the scans over the data (min/max, histogram, filling);
+# keeps temporaries at a few tens of MiB whatever the size of the volume.
+_CHUNK_VOXELS = 1 << 21
+
+
+def _slabs(data):
+    """Yield consecutive views ``data[z0:z1]`` of at most about ``_CHUNK_VOXELS`` voxels."""
+    nz = data.shape[0]
+    per_slice = max(1, data.shape[1] * data.shape[2])
+    step = max(1, _CHUNK_VOXELS // per_slice)
+    for z0 in range(0, nz, step):
+        yield data[z0:z0 + step]
+
+
+def _as_volume_array(data):
+    """Validate ``data`` and return it as a C-contiguous, native-endian 3-D array (no needless copy)."""
+    if isinstance(data, Volume):
+        data = data.data
+    try:
+        arr = np.asarray(data)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"data must be a 3-D numeric array, got {type(data).__name__}: {exc}") from exc
+    kind = arr.dtype.kind
+    if kind in "cOSUVMm":
+        what = {"c": "complex", "O": "object", "S": "bytes", "U": "string", "V": "structured/void",
+                "M": "datetime", "m": "timedelta"}[kind]
+        raise TypeError(
+            f"data must hold real numbers (bool, integer or float), got dtype {arr.dtype} ({what})"
+        )
+    if arr.ndim != 3:
+        raise ValueError(
+            f"data must be a 3-D array indexed [z, y, x], got a {arr.ndim}-D array of shape "
+            f"{arr.shape}"
+        )
+    if arr.size == 0:
+        raise ValueError(f"data is empty (shape {arr.shape}); a volume needs at least 2 voxels per axis")
+    if min(arr.shape) < 2:
+        raise ValueError(
+            f"data has shape {arr.shape} (z, y, x): a volume needs at least 2 voxels per axis"
+        )
+    if kind == "b":
+        arr = np.ascontiguousarray(arr).view(np.uint8)
+    elif arr.dtype == np.float16:
+        arr = arr.astype(np.float32)
+    elif kind == "f" and arr.dtype.itemsize > 8:
+        arr = arr.astype(np.float64)  # long double: no GPU or VTK type holds it
+    if not arr.dtype.isnative:
+        arr = arr.astype(arr.dtype.newbyteorder("="))
+    if not arr.flags.c_contiguous:
+        arr = np.ascontiguousarray(arr)
+    return arr
+
+
+def _xyz(value, name, *, positive):
+    """Validate a length-3 (x, y, z) vector and return it as a read-only float64 array."""
+    try:
+        vec = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be 3 numbers (x, y, z), got {value!r}") from exc
+    if vec.shape != (3,):
+        raise ValueError(f"{name} must be 3 numbers (x, y, z), got {value!r} (shape {vec.shape})")
+    if not np.all(np.isfinite(vec)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if positive and not np.all(vec > 0):
+        raise ValueError(f"{name} must be > 0 on every axis, got {value!r}")
+    vec.flags.writeable = False
+    return vec
+
+
+def _check_range(value_range):
+    try:
+        lo, hi = value_range
+        lo, hi = float(lo), float(hi)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"value_range must be a pair (lo, hi) of numbers, got {value_range!r}") from exc
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        raise ValueError(f"value_range must be finite, got {value_range!r}")
+    if not lo < hi:
+        raise ValueError(f"value_range must satisfy lo < hi, got {value_range!r}")
+    return lo, hi
+
+
+def _check_bins(bins):
+    if isinstance(bins, (bool, np.bool_)) or not isinstance(bins, numbers.Integral):
+        raise ValueError(f"bins must be an integer >= 2, got {bins!r}")
+    if bins < 2:
+        raise ValueError(f"bins must be an integer >= 2, got {bins!r}")
+    return int(bins)
+
+
+def _scan(data):
+    """Finite minimum and maximum of ``data`` and whether it holds NaN / ±inf, chunk by chunk."""
+    if data.dtype.kind != "f":
+        return float(data.min()), float(data.max()), False, False
+    lo = hi = None
+    has_nan = has_inf = False
+    for chunk in _slabs(data):
+        finite = np.isfinite(chunk)
+        if finite.all():
+            cmin, cmax = chunk.min(), chunk.max()
+        else:
+            has_nan = has_nan or bool(np.isnan(chunk).any())
+            has_inf = has_inf or bool(np.isinf(chunk).any())
+            vals = chunk[finite]
+            if vals.size == 0:
+                continue
+            cmin, cmax = vals.min(), vals.max()
+        lo = cmin if lo is None else min(lo, cmin)
+        hi = cmax if hi is None else max(hi, cmax)
+    if lo is None:
+        return None, None, has_nan, has_inf
+    return float(lo), float(hi), has_nan, has_inf
+
+
+class Volume:
+    """A scalar field sampled on a uniform grid.
+
+    Parameters
+    ----------
+    data : array_like, shape (nz, ny, nx)
+        The voxel values, indexed ``[z, y, x]``. The array keeps its own dtype (uint8, uint16,
+        int16, int32, float32, float64, ...) and is not copied when it is already a C-contiguous,
+        native-endian numeric array (``vol.data is data``). Otherwise it is made C-contiguous;
+        bool becomes a uint8 view, float16 becomes float32, long double becomes float64 and
+        non-native byte order becomes native. Every axis needs at least 2 voxels.
+    spacing : sequence of 3 float, optional
+        Distance between voxel centres along (x, y, z), each finite and > 0.
+    origin : sequence of 3 float, optional
+        World position (x, y, z) of the centre of voxel ``[0, 0, 0]``.
+    value_range : tuple of 2 float, optional
+        ``(lo, hi)`` mapped to normalized values 0 and 1 (DESIGN §2), finite with ``lo < hi``.
+        Default: the finite minimum and maximum of the data (see Notes for a constant volume).
+    name : str, optional
+        A label (file name, data set name) shown in the repr and plots.
+    metadata : dict, optional
+        Free-form facts about the volume (a shallow copy is stored); the phantoms of
+        :mod:`vdtf.datasets` put their analytic geometry here.
+
+    Raises
+    ------
+    TypeError
+        If ``data`` has a complex, object, string or other non-real dtype.
+    ValueError
+        If ``data`` is not 3-D, is empty, has an axis with fewer than 2 voxels or has no finite
+        value; if ``spacing``, ``origin`` or ``value_range`` are invalid.
+
+    Notes
+    -----
+    *Geometry.* Voxel ``[k, j, i]`` sits at world position ``origin + (i, j, k)·spacing`` (VTK's
+    point-data convention), so :attr:`bounds` is ``(origin, origin + (dims − 1)·spacing)``.
+
+    *Constant volumes.* When every finite voxel holds the same value ``c`` and no
+    ``value_range`` is given, the default range is ``(c, c + h)`` with
+    ``h = max(1, |c|·2**-20)``: every voxel normalizes to 0 and falls in bin 0, and the range
+    stays a valid interval.
+
+    *Non-finite voxels.* NaN voxels are empty space: a sample whose interpolation touches a
+    NaN voxel is NaN, gets opacity 0 and belongs to no bin (:meth:`bin_index` returns -1 for it,
+    :meth:`data_histogram` skips it). ``+inf`` and ``-inf`` voxels are replaced by ``hi`` and
+    ``lo`` of :attr:`value_range` before interpolation (:meth:`sampling_data`), so they sit at
+    the ends of the range (bins ``N − 1`` and 0). The default value range ignores them.
+    :attr:`has_nonfinite` tells whether a volume has any.
+
+    The volume treats ``data`` as immutable: the cached data range and :attr:`has_nonfinite`
+    do not follow in-place changes to the array.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> vol = Volume(np.arange(24, dtype=np.uint8).reshape(2, 3, 4), spacing=(1.0, 2.0, 3.0))
+    >>> vol.dims, vol.shape
+    ((4, 3, 2), (2, 3, 4))
+    >>> vol.value_range
+    (0.0, 23.0)
+    >>> vol.bounds[1]
+    array([3., 4., 3.])
+    >>> vol.bin_index([0, 11.5, 23], bins=4)
+    array([0, 2, 3])
+    """
+
+    def __init__(self, data, spacing=(1, 1, 1), origin=(0, 0, 0), value_range=None, *, name=None,
+                 metadata=None):
+        self._data = _as_volume_array(data)
+        lo, hi, self._has_nan, self._has_inf = _scan(self._data)
+        if lo is None:
+            raise ValueError(
+                f"data has no finite value (all {self._data.size} voxels are NaN or ±inf); "
+                "a volume needs at least one finite voxel"
+            )
+        if lo == hi:
+            hi = lo + max(1.0, abs(lo) * 2.0**-20)
+        self._data_range = (lo, hi)
+        self.spacing = spacing
+        self.origin = origin
+        self.value_range = value_range
+        if name is not None and not isinstance(name, str):
+            raise TypeError(f"name must be a str or None, got {name!r}")
+        self.name = name
+        if metadata is None:
+            metadata = {}
+        elif not isinstance(metadata, dict):
+            raise TypeError(f"metadata must be a dict or None, got {type(metadata).__name__}")
+        self.metadata = dict(metadata)
+
+    # ------------------------------------------------------------------ basic properties
+    @property
+    def data(self):
+        """numpy.ndarray, shape (nz, ny, nx): the voxel values, indexed ``[z, y, x]``."""
+        return self._data
+
+    @property
+    def shape(self):
+        """tuple of int: ``(nz, ny, nx)``, the shape of :attr:`data`."""
+        return tuple(int(n) for n in self._data.shape)
+
+    @property
+    def dims(self):
+        """tuple of int: ``(nx, ny, nz)``, the grid size in (x, y, z) order (pyvista's ``dimensions``)."""
+        nz, ny, nx = self.shape
+        return (nx, ny, nz)
+
+    @property
+    def dtype(self):
+        """numpy.dtype: the dtype of :attr:`data`."""
+        return self._data.dtype
+
+    @property
+    def nbytes(self):
+        """int: bytes held by :attr:`data`."""
+        return int(self._data.nbytes)
+
+    @property
+    def spacing(self):
+        """numpy.ndarray, shape (3,): voxel spacing (x, y, z), float64, read-only."""
+        return self._spacing
+
+    @spacing.setter
+    def spacing(self, value):
+        self._spacing = _xyz(value, "spacing", positive=True)
+
+    @property
+    def origin(self):
+        """numpy.ndarray, shape (3,): world position (x, y, z) of voxel ``[0, 0, 0]``, read-only."""
+        return self._origin
+
+    @origin.setter
+    def origin(self, value):
+        self._origin = _xyz(value, "origin", positive=False)
+
+    @property
+    def value_range(self):
+        """tuple of float: ``(lo, hi)`` mapped to normalized values 0 and 1.
+
+        Settable with a pair of finite numbers ``lo < hi``; setting ``None`` restores the
+        default (the finite data range, widened for a constant volume as described in the class
+        Notes).
+        """
+        return self._value_range
+
+    @value_range.setter
+    def value_range(self, value):
+        self._value_range = self._data_range if value is None else _check_range(value)
+
+    @property
+    def data_range(self):
+        """tuple of float: the default value range (finite min/max, widened if constant)."""
+        return self._data_range
+
+    @property
+    def has_nonfinite(self):
+        """bool: whether any voxel is NaN or ±inf (computed once, at construction)."""
+        return self._has_nan or self._has_inf
+
+    @property
+    def has_nan(self):
+        """bool: whether any voxel is NaN."""
+        return self._has_nan
+
+    @property
+    def has_inf(self):
+        """bool: whether any voxel is +inf or -inf."""
+        return self._has_inf
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def bounds(self):
+        """tuple of 2 numpy.ndarray: ``(lo, hi)`` corners (x, y, z) of the box of voxel centres."""
+        lo = self._origin.copy()
+        hi = self._origin + (np.asarray(self.dims, dtype=np.float64) - 1.0) * self._spacing
+        return lo, hi
+
+    @property
+    def extent(self):
+        """numpy.ndarray, shape (3,): box size ``(dims − 1)·spacing`` along (x, y, z)."""
+        return (np.asarray(self.dims, dtype=np.float64) - 1.0) * self._spacing
+
+    @property
+    def center(self):
+        """numpy.ndarray, shape (3,): centre (x, y, z) of the box."""
+        return self._origin + 0.5 * self.extent
+
+    @property
+    def diagonal(self):
+        """float: length of the box diagonal."""
+        return float(np.linalg.norm(self.extent))
+
+    @property
+    def opacity_unit(self):
+        """float: default opacity unit distance ``u`` = the smallest spacing (DESIGN §2).
+
+        A step of length ``u`` through a voxel of opacity ``A`` blocks a fraction ``A`` of the
+        light: ``α = 1 − (1 − A)^(Δs/u)``.
+        """
+        return float(self._spacing.min())
+
+    def index_to_world(self, ijk):
+        """World positions (x, y, z) of (fractional) voxel indices ``(i, j, k)`` = (x, y, z) order.
+
+        Parameters
+        ----------
+        ijk : array_like, shape (..., 3)
+
+        Returns
+        -------
+        numpy.ndarray, shape (..., 3), float64
+            ``origin + ijk·spacing``.
+        """
+        return self._origin + np.asarray(ijk, dtype=np.float64) * self._spacing
+
+    def world_to_index(self, xyz):
+        """Fractional voxel indices ``(i, j, k)`` of world positions; inverse of :meth:`index_to_world`."""
+        return (np.asarray(xyz, dtype=np.float64) - self._origin) / self._spacing
+
+    # ------------------------------------------------------------------ values
+    def normalize(self, values):
+        """Normalized values ``v' = clip((v − lo)/(hi − lo), 0, 1)`` (DESIGN §2).
+
+        Parameters
+        ----------
+        values : array_like
+            Values in data units.
+
+        Returns
+        -------
+        numpy.ndarray, float64
+            Same shape as ``values``; NaN stays NaN, ``+inf`` gives 1 and ``-inf`` gives 0.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> vol = Volume(np.zeros((2, 2, 2)), value_range=(0, 10))
+        >>> vol.normalize([-5, 2.5, 10, 20, np.nan])
+        array([0.  , 0.25, 1.  , 1.  ,  nan])
+        """
+        lo, hi = self._value_range
+        out = np.array(values, dtype=np.float64)
+        out -= lo
+        out /= hi - lo
+        np.clip(out, 0.0, 1.0, out=out)
+        return out if out.ndim else out[()]
+
+    def bin_index(self, values, bins):
+        """Bin of each value: ``b = min(floor(v'·N), N − 1)``, with -1 for NaN (DESIGN §2).
+
+        Parameters
+        ----------
+        values : array_like
+            Values in data units.
+        bins : int
+            Number of bins ``N >= 2``.
+
+        Returns
+        -------
+        numpy.ndarray, int64
+            Same shape as ``values``, in ``0..N−1``, or -1 where the value is NaN.
+
+        Raises
+        ------
+        ValueError
+            If ``bins`` is not an integer >= 2.
+        """
+        n = _check_bins(bins)
+        vn = np.asarray(self.normalize(values), dtype=np.float64)
+        if vn.ndim == 0:
+            vn = vn.reshape(1)
+            scalar = True
+        else:
+            scalar = False
+        nan = np.isnan(vn)
+        vn *= n
+        np.floor(vn, out=vn)
+        np.minimum(vn, n - 1, out=vn)
+        vn[nan] = -1
+        out = vn.astype(np.int64)
+        return out[0] if scalar else out
+
+    def data_histogram(self, bins):
+        """Number of voxels in each bin (NaN voxels excluded), for plots.
+
+        Parameters
+        ----------
+        bins : int
+            Number of bins ``N >= 2``; bin ``b`` covers ``lo + (hi − lo)·[b, b + 1)/N`` (the last
+            bin is closed and also holds everything above ``hi``; bin 0 everything below ``lo``).
+
+        Returns
+        -------
+        numpy.ndarray, shape (N,), float64
+            Voxel counts; their sum is the number of non-NaN voxels.
+
+        Notes
+        -----
+        The data is scanned a slab at a time, so memory stays small for large volumes; 8- and
+        16-bit integer data is counted per distinct value, then the values are binned.
+        """
+        n = _check_bins(bins)
+        counts = np.zeros(n, dtype=np.int64)
+        data = self._data
+        if data.dtype.kind in "ui" and data.dtype.itemsize <= 2:
+            info = np.iinfo(data.dtype)
+            nvals = int(info.max) - int(info.min) + 1
+            per_value = np.zeros(nvals, dtype=np.int64)
+            for chunk in _slabs(data):
+                flat = chunk.reshape(-1)
+                if info.min < 0:
+                    flat = flat.astype(np.int32) - int(info.min)
+                per_value += np.bincount(flat, minlength=nvals)
+            values = np.arange(int(info.min), int(info.max) + 1, dtype=np.float64)
+            np.add.at(counts, self.bin_index(values, n), per_value)
+        else:
+            for chunk in _slabs(data):
+                b = self.bin_index(chunk.reshape(-1), n)
+                counts += np.bincount(b[b >= 0], minlength=n)
+        return counts.astype(np.float64)
+
+    def sampling_data(self, dtype=None):
+        """The voxel values as the samplers see them: ``±inf`` replaced by ``hi``/``lo``.
+
+        Parameters
+        ----------
+        dtype : numpy dtype, optional
+            Dtype of the result (default: the data's own dtype).
+
+        Returns
+        -------
+        numpy.ndarray, shape (nz, ny, nx)
+            :attr:`data` itself when it has no infinite voxel and ``dtype`` matches; otherwise a
+            copy in which ``+inf`` is ``hi`` and ``-inf`` is ``lo`` of :attr:`value_range`. NaN
+            voxels stay NaN (empty space, see the class Notes).
+        """
+        dtype = self._data.dtype if dtype is None else np.dtype(dtype)
+        if not self._has_inf:
+            return self._data.astype(dtype, copy=False)
+        lo, hi = self._value_range
+        out = np.empty(self._data.shape, dtype=dtype)
+        for src, dst in zip(_slabs(self._data), _slabs(out)):
+            dst[...] = src
+            dst[np.isposinf(src)] = hi
+            dst[np.isneginf(src)] = lo
+        return out
+
+    # ------------------------------------------------------------------ pyvista
+    @classmethod
+    def from_pyvista(cls, grid, scalars=None, *, value_range=None, name=None):
+        """Make a volume from a ``pyvista.ImageData`` (formerly ``UniformGrid``).
+
+        Parameters
+        ----------
+        grid : pyvista.ImageData or vtkImageData
+            The grid. A ``pyvista.RectilinearGrid`` with evenly spaced coordinates is accepted too.
+        scalars : str, optional
+            Name of the array to use. Default: the active scalars if they have one component,
+            else the first one-component array.
+        value_range : tuple of 2 float, optional
+            Passed to :class:`Volume`.
+        name : str, optional
+            Volume name; default the array's name.
+
+        Returns
+        -------
+        Volume
+            ``data[k, j, i]`` is the grid's value at point ``(i, j, k)`` (VTK flat index
+            ``i + nx·(j + ny·k)``); spacing and origin are the grid's. The data shares memory with
+            the grid's array (pass ``grid.copy()`` to decouple them).
+
+        Raises
+        ------
+        TypeError
+            If ``grid`` is not image data.
+        ValueError
+            If the grid has a direction matrix other than the identity, has no data array, if
+            ``scalars`` names no array, or if the chosen array has several components.
+
+        Notes
+        -----
+        Point data is used when the grid has any point array. Only when it has none is cell data
+        used: cell values sit at the cell centres, so the volume has ``dims − 1`` voxels per axis
+        and its origin is shifted by half a spacing.
+
+        Examples
+        --------
+        >>> import numpy as np, pyvista as pv
+        >>> grid = pv.ImageData(dimensions=(4, 3, 2), spacing=(1, 2, 3))
+        >>> grid.point_data["v"] = np.arange(24, dtype=np.float32)
+        >>> vol = Volume.from_pyvista(grid)
+        >>> vol.shape, vol.data[1, 0, 0]   # point (0, 0, 1): flat index 0 + 4·(0 + 3·1) = 12
+        ((2, 3, 4), np.float32(12.0))
+        """
+        import pyvista as pv
+
+        if not isinstance(grid, pv.DataSet):
+            from vtkmodules.vtkCommonDataModel import vtkDataSet
+
+            if not isinstance(grid, vtkDataSet):
+                raise TypeError(f"grid must be a pyvista.ImageData, got {type(grid).__name__}")
+            grid = pv.wrap(grid)
+        if isinstance(grid, pv.RectilinearGrid):
+            coords = [np.asarray(grid.x), np.asarray(grid.y), np.asarray(grid.z)]
+            spacing = []
+            for axis, c in zip("xyz", coords):
+                d = np.diff(c)
+                if d.size == 0 or not np.allclose(d, d[0], rtol=1e-6, atol=0) or d[0] <= 0:
+                    raise ValueError(
+                        f"grid is a RectilinearGrid whose {axis} coordinates are not evenly "
+                        "spaced; resample it to a pyvista.ImageData first"
+                    )
+                spacing.append(float(d.mean()))
+            dims = tuple(int(c.size) for c in coords)
+            origin = tuple(float(c[0]) for c in coords)
+        elif isinstance(grid, pv.ImageData):
+            direction = np.asarray(getattr(grid, "direction_matrix", np.eye(3)), dtype=np.float64)
+            if not np.allclose(direction, np.eye(3)):
+                raise ValueError(
+                    "grid has a direction matrix other than the identity "
+                    f"({direction.tolist()}); vdtf volumes are axis-aligned, resample the grid first"
+                )
+            dims = tuple(int(n) for n in grid.dimensions)
+            spacing = tuple(float(s) for s in grid.spacing)
+            origin = tuple(float(o) for o in grid.origin)
+        else:
+            raise TypeError(f"grid must be a pyvista.ImageData, got {type(grid).__name__}")
+
+        use_points = len(grid.point_data.keys()) > 0
+        if scalars is not None and not use_points and scalars not in grid.cell_data.keys():
+            use_points = True  # report the missing name against the point data below
+        if scalars is not None and use_points and scalars not in grid.point_data.keys() \
+                and scalars in grid.cell_data.keys():
+            use_points = False
+        arrays = grid.point_data if use_points else grid.cell_data
+        names = list(arrays.keys())
+        if not names:
+            raise ValueError("grid has no point or cell data array to make a volume from")
+
+        def ncomp(key):
+            a = np.asarray(arrays[key])
+            return 1 if a.ndim == 1 else int(np.prod(a.shape[1:]))
+
+        where = "point" if use_points else "cell"
+        listing = ", ".join(f"{k!r} ({ncomp(k)} component{'s' if ncomp(k) != 1 else ''})"
+                            for k in names)
+        if scalars is None:
+            active = arrays.active_scalars_name
+            if active is not None and active in names and ncomp(active) == 1:
+                scalars = active
+            else:
+                single = [k for k in names if ncomp(k) == 1]
+                if not single:
+                    raise ValueError(
+                        f"grid has only multi-component {where} arrays: {listing}; pass "
+                        "scalars=<name> naming a 1-component array, e.g. add one first with "
+                        "grid['magnitude'] = numpy.linalg.norm(grid['vectors'], axis=1)"
+                    )
+                scalars = single[0]
+        elif scalars not in names:
+            raise ValueError(f"scalars={scalars!r} is not a {where} array of the grid; it has {listing}")
+        elif ncomp(scalars) != 1:
+            raise ValueError(
+                f"scalars={scalars!r} has {ncomp(scalars)} components; a volume needs a "
+                f"1-component array (the grid has {listing}); add one, e.g. "
+                f"grid['{scalars}_0'] = grid['{scalars}'][:, 0], and pass its name"
+            )
+
+        flat = np.asarray(arrays[scalars])
+        if use_points:
+            nx, ny, nz = dims
+        else:
+            nx, ny, nz = (max(n - 1, 1) for n in dims)
+            origin = tuple(o + 0.5 * s for o, s in zip(origin, spacing))
+        if flat.size != nx * ny * nz:
+            raise ValueError(
+                f"{where} array {scalars!r} has {flat.size} values, expected {nx * ny * nz} for "
+                f"grid dimensions {dims}"
+            )
+        data = flat.reshape(nz, ny, nx)
+        return cls(data, spacing=spacing, origin=origin, value_range=value_range,
+                   name=scalars if name is None else name)
+
+    def to_pyvista(self, name="values"):
+        """This volume as a ``pyvista.ImageData`` with point data (VTK order, x fastest).
+
+        Parameters
+        ----------
+        name : str, optional
+            Name of the point-data array (made the active scalars).
+
+        Returns
+        -------
+        pyvista.ImageData
+            ``dimensions == dims``, same spacing and origin; point ``(i, j, k)`` holds
+            ``data[k, j, i]``. The array shares memory with :attr:`data`.
+        """
+        import pyvista as pv
+
+        grid = pv.ImageData(dimensions=self.dims, spacing=tuple(self._spacing.tolist()),
+                            origin=tuple(self._origin.tolist()))
+        grid.point_data[name] = self._data.reshape(-1)
+        grid.point_data.active_scalars_name = name
+        return grid
+
+    # ------------------------------------------------------------------ misc
+    def __repr__(self):
+        sp = ", ".join(f"{s:g}" for s in self._spacing)
+        lo, hi = self._value_range
+        parts = [f"shape={self.shape}", f"dtype={self.dtype}", f"spacing=({sp})",
+                 f"value_range=({lo:g}, {hi:g})"]
+        if np.any(self._origin != 0):
+            parts.insert(3, "origin=(" + ", ".join(f"{o:g}" for o in self._origin) + ")")
+        if self.name is not None:
+            parts.append(f"name={self.name!r}")
+        return "Volume(" + ", ".join(parts) + ")"
