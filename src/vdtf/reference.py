@@ -23,7 +23,7 @@ import numpy as np
 
 from .histogram import VisibilityHistogram
 from .sampling import (check_bins, check_interpolation, extinction, opacity_table,
-                       plan_slices)
+                       plan_slices, resolve_colormap)
 from .volume import Volume
 
 __all__ = ["render", "visibility_histogram", "visibility_gradient", "VisibilityGradient",
@@ -250,8 +250,7 @@ def render(volume, tf, camera, *, slices=256, colormap=None, bins=256, interpola
     from .transfer import colormap_table
 
     bins, plan, _, ext = _setup(volume, tf, camera, bins, slices, interpolation, opacity_unit)
-    cmap = colormap if colormap is not None else (getattr(tf, "colormap", None) or "viridis")
-    colours = colormap_table(cmap, bins)
+    colours = colormap_table(resolve_colormap(colormap, tf), bins)
     _, alpha, rgb, _, _ = _forward(volume, plan, bins, interpolation, ext, colours=colours)
     w, h = plan.camera.size
     img = np.concatenate([rgb, alpha[:, None]], axis=1).reshape(h, w, 4)

@@ -27,7 +27,7 @@ import numpy as np
 from .camera import Camera
 
 __all__ = ["SlicePlan", "plan_slices", "check_bins", "check_slices", "check_interpolation",
-           "opacity_table", "extinction", "INTERPOLATIONS"]
+           "opacity_table", "extinction", "resolve_colormap", "INTERPOLATIONS"]
 
 INTERPOLATIONS = ("linear", "nearest")
 
@@ -95,6 +95,14 @@ def extinction(opacity):
     a = np.asarray(opacity, dtype=np.float64)
     with np.errstate(divide="ignore"):
         return -np.log1p(-a)
+
+
+def resolve_colormap(colormap, tf):
+    """The colour map a render uses: ``colormap`` if given, else the TF's own, else viridis."""
+    if colormap is not None:
+        return colormap
+    own = getattr(tf, "colormap", None)
+    return own if own is not None else "viridis"
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,139 @@
+// Shared sampling, classification and compositing code (DESIGN §2).
+// Every pass that samples the volume includes this file, so the image, the visibility
+// histogram and the adjoint pass all measure exactly the same samples.
+//
+// Defines (injected by the loader):
+//   DATA_KIND      0 float data (sampler3D R32F), 1 unsigned ints (usampler3D), 2 signed ints
+//   INTERP_LINEAR  1 trilinear interpolation in the shader from texelFetch, 0 nearest
+//   HAS_NONFINITE  replace +-inf voxels by the ends of the value range before interpolating
+
+#if DATA_KIND == 1
+uniform usampler3D u_volume;
+#elif DATA_KIND == 2
+uniform isampler3D u_volume;
+#else
+uniform sampler3D u_volume;
+#endif
+
+uniform ivec2 u_size;        // image width, height in pixels
+uniform ivec3 u_dims;        // nx, ny, nz
+uniform vec3 u_eye;          // eye position in voxel coordinates
+uniform vec3 u_fwd;          // view direction (world, unit)
+uniform vec3 u_right_h;      // right (world) times the half width: tan(fov/2)*aspect or height*aspect/2
+uniform vec3 u_up_h;         // up (world) times the half height: tan(fov/2) or height/2
+uniform vec3 u_inv_spacing;  // 1 / voxel spacing (x, y, z)
+uniform int u_perspective;   // 1 perspective, 0 orthographic
+uniform float u_d0;          // depth of the front of the sampled range
+uniform float u_ds;          // slice spacing
+uniform float u_ds_over_u;   // slice spacing / opacity unit
+uniform int u_slices;
+uniform vec2 u_range;        // (lo, hi) of the value normalization
+uniform float u_span;        // hi - lo
+uniform int u_bins;
+uniform sampler2D u_ext;     // (bins x 1) R32F: extinction per opacity unit, -ln(1 - A[b])
+
+struct Ray {
+    vec3 a;       // voxel coordinates at depth 0
+    vec3 g;       // voxel coordinates per unit depth
+    float ratio;  // step along the ray / opacity unit = ds / (u cos theta)
+    float zlo;    // conservative depth interval inside the box
+    float zhi;
+};
+
+Ray make_ray(vec2 pixel_centre) {
+    // pixel_centre: (col + 0.5, row_from_bottom + 0.5)
+    vec2 ndc = 2.0 * pixel_centre / vec2(u_size) - 1.0;
+    Ray r;
+    if (u_perspective == 1) {
+        // d = f + x*right_h + y*up_h has d.f = 1, so it is already the step per unit depth;
+        // the ray's length per unit depth is |d| = 1/cos(theta).
+        vec3 d = u_fwd + ndc.x * u_right_h + ndc.y * u_up_h;
+        r.a = u_eye;
+        r.g = d * u_inv_spacing;
+        r.ratio = u_ds_over_u * length(d);
+    } else {
+        r.a = u_eye + (ndc.x * u_right_h + ndc.y * u_up_h) * u_inv_spacing;
+        r.g = u_fwd * u_inv_spacing;
+        r.ratio = u_ds_over_u;
+    }
+    vec3 nmax = vec3(u_dims - 1);
+    float lo = -3.0e38, hi = 3.0e38;
+    for (int i = 0; i < 3; ++i) {
+        if (abs(r.g[i]) > 1e-30) {
+            float t0 = (0.0 - r.a[i]) / r.g[i];
+            float t1 = (nmax[i] - r.a[i]) / r.g[i];
+            lo = max(lo, min(t0, t1));
+            hi = min(hi, max(t0, t1));
+        } else if (r.a[i] < 0.0 || r.a[i] > nmax[i]) {
+            lo = 3.0e38;
+            hi = -3.0e38;
+        }
+    }
+    r.zlo = lo;
+    r.zhi = hi;
+    return r;
+}
+
+// The slice indices [k0, k1] whose planes can hold samples of this ray (conservative: the
+// exact inside test in classify() decides).
+ivec2 slice_range(Ray r) {
+    if (r.zhi < r.zlo) return ivec2(0, -1);
+    float f0 = (r.zlo - u_d0) / u_ds - 0.5;
+    float f1 = (r.zhi - u_d0) / u_ds - 0.5;
+    int k0 = int(max(floor(f0) - 1.0, 0.0));
+    int k1 = int(min(ceil(f1) + 1.0, float(u_slices - 1)));
+    return ivec2(k0, k1);
+}
+
+float depth_of_slice(int k) {
+    return u_d0 + (float(k) + 0.5) * u_ds;
+}
+
+float fetch(ivec3 i) {
+    float v = float(texelFetch(u_volume, i, 0).r);
+#if HAS_NONFINITE
+    if (isinf(v)) v = v > 0.0 ? u_range.y : u_range.x;
+#endif
+    return v;
+}
+
+float lerp(float a, float b, float t) {
+    return a * (1.0 - t) + b * t;
+}
+
+float interpolate(vec3 c) {
+#if INTERP_LINEAR
+    ivec3 i0 = min(ivec3(floor(c)), u_dims - 2);
+    vec3 f = c - vec3(i0);
+    float c00 = lerp(fetch(i0), fetch(i0 + ivec3(1, 0, 0)), f.x);
+    float c10 = lerp(fetch(i0 + ivec3(0, 1, 0)), fetch(i0 + ivec3(1, 1, 0)), f.x);
+    float c01 = lerp(fetch(i0 + ivec3(0, 0, 1)), fetch(i0 + ivec3(1, 0, 1)), f.x);
+    float c11 = lerp(fetch(i0 + ivec3(0, 1, 1)), fetch(i0 + ivec3(1, 1, 1)), f.x);
+    return lerp(lerp(c00, c10, f.y), lerp(c01, c11, f.y), f.z);
+#else
+    ivec3 i = min(ivec3(floor(c + 0.5)), u_dims - 1);
+    return fetch(i);
+#endif
+}
+
+// Sample of ray r on the plane at depth z: false when outside the box or NaN.
+bool classify(Ray r, float z, out int bin) {
+    vec3 c = r.a + r.g * z;
+    bin = 0;
+    if (any(lessThan(c, vec3(0.0))) || any(greaterThan(c, vec3(u_dims - 1)))) return false;
+    float v = interpolate(c);
+    if (isnan(v)) return false;
+    float vn = clamp((v - u_range.x) / u_span, 0.0, 1.0);
+    bin = min(int(floor(vn * float(u_bins))), u_bins - 1);
+    return true;
+}
+
+// Optical depth of a sample of bin b: e = ext[b] * ratio; alpha = 1 - exp(-e).
+float optical_depth(int b, float ratio) {
+    return texelFetch(u_ext, ivec2(b, 0), 0).r * ratio;
+}
+
+// 1 - exp(-e) without cancellation for small e (GLSL has no expm1).
+float alpha_of(float e) {
+    return e < 1e-3 ? e * (1.0 - e * (0.5 - e * (1.0 / 6.0))) : 1.0 - exp(-e);
+}

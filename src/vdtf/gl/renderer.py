@@ -1,0 +1,748 @@
+"""The GPU renderer: view-aligned slices in GLSL, visibility histograms by scatter, gather and a
+single-pass compute path, and the adjoint pass of DESIGN §4.
+
+Every pass samples through ``shaders/common.glsl``, the GLSL twin of :mod:`vdtf.reference`:
+the same slice planes (:func:`vdtf.sampling.plan_slices`), the same pixel-centre rays, the same
+trilinear interpolation (done in the shader from ``texelFetch``, so the texture unit's filtering
+precision plays no part), the same classification and opacity correction. Results therefore
+agree with the float64 reference up to float32 rounding.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import weakref
+
+import numpy as np
+
+from ..histogram import VisibilityHistogram
+from ..reference import OPACITY_CLAMP, VisibilityGradient, _weights_table
+from ..sampling import (check_bins, check_interpolation, extinction, opacity_table,
+                        plan_slices, resolve_colormap)
+from ..volume import Volume
+from .context import create_context
+from .shaders import compute as compile_compute
+from .shaders import program as compile_program
+
+__all__ = ["Renderer", "HISTOGRAM_METHODS", "RENDER_METHODS"]
+
+HISTOGRAM_METHODS = ("auto", "compute", "scatter", "gather")
+RENDER_METHODS = ("auto", "compute", "slices")
+
+_TEX_FORMAT = {  # numpy dtype -> (moderngl dtype, DATA_KIND)
+    np.dtype(np.uint8): ("u1", 1), np.dtype(np.uint16): ("u2", 1), np.dtype(np.uint32): ("u4", 1),
+    np.dtype(np.int8): ("i1", 2), np.dtype(np.int16): ("i2", 2), np.dtype(np.int32): ("i4", 2),
+    np.dtype(np.float32): ("f4", 0),
+}
+_LOCAL = 8           # compute workgroup edge (8 x 8 invocations)
+_TILE = 16           # gather tile edge in pixels
+_BLOCK = 16384       # scatter: pixels whose points share one target row
+_MAX_ROWS = 4096     # scatter: rows of the target
+_SHARED_HIST_MAX_BINS = 2048
+_SHARED_GRAD_MAX_BINS = 4096
+_FIXED_SCALE = 2.0 ** -48
+
+
+def _fixed_to_float(words):
+    """96-bit fixed-point (lo, mid, hi) words, unit 2^-48, to float64."""
+    w = words.reshape(-1, 3).astype(np.float64)
+    return w[:, 2] * 2.0 ** 16 + w[:, 1] * 2.0 ** -16 + w[:, 0] * _FIXED_SCALE
+
+
+class Renderer:
+    """A headless OpenGL renderer for volumes and visibility histograms.
+
+    Parameters
+    ----------
+    size : (int, int), optional
+        Image size ``(width, height)`` that overrides every camera's size; ``None`` uses the
+        camera's.
+    context : moderngl.Context, optional
+        Use this context instead of creating a standalone EGL one (then :meth:`release` frees
+        vdtf's GL objects but leaves the context alone).
+
+    Notes
+    -----
+    The renderer owns its GL objects; use it as a context manager or call :meth:`release`
+    (idempotent). The volume is uploaded once per :class:`~vdtf.Volume` object as a 3-D texture
+    in its own dtype (uint8 stays one byte a voxel, 16-bit two; float64 is uploaded as float32)
+    and kept until another volume is drawn; if you change ``volume.data`` in place, call
+    :meth:`invalidate`. Transfer-function tables are small textures updated in place.
+
+    Examples
+    --------
+    >>> import vdtf
+    >>> vol = vdtf.datasets.box((16, 16, 16), value=1.0)
+    >>> tf = vdtf.GaussianMixture([1.0], [0.1], [0.5])
+    >>> cam = vdtf.Camera.orbit(30, 20, size=(32, 32))
+    >>> with vdtf.Renderer() as r:                          # doctest: +SKIP
+    ...     vh = r.visibility_histogram(vol, tf, cam, bins=16, slices=32)
+    """
+
+    def __init__(self, size=None, *, context=None):
+        from ..camera import _size
+
+        self.size = None if size is None else _size(size)
+        self._own_context = context is None
+        self.ctx = create_context() if context is None else context
+        self._released = False
+        self._programs = {}
+        self._volume_ref = None
+        self._volume_key = None
+        self._volume_tex = None
+        self._volume_kind = None
+        self._tables = {}
+        self._buffers = {}
+        self._targets = {}
+        self._quad_vao = None
+        self._point_vao = None
+        self._poly_vbo = None
+        self._poly_vao = {}
+        limits = self.ctx.info
+        self.max_3d_texture_size = int(limits.get("GL_MAX_3D_TEXTURE_SIZE", 2048))
+        self.max_texture_size = int(limits.get("GL_MAX_TEXTURE_SIZE", 8192))
+        self.renderer_string = f"{limits.get('GL_RENDERER', '?')} | {limits.get('GL_VERSION', '?')}"
+
+    # ------------------------------------------------------------------ lifetime
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
+
+    def release(self):
+        """Free every GL object (and the context if this renderer created it). Idempotent."""
+        if self._released:
+            return
+        self._released = True
+        objs = [self._volume_tex, self._quad_vao, self._point_vao, self._poly_vbo]
+        objs += list(self._poly_vao.values())
+        objs += list(self._tables.values()) + list(self._buffers.values())
+        for t in self._targets.values():
+            objs += list(t) if isinstance(t, tuple) else [t]
+        objs += list(self._programs.values())
+        for obj in objs:
+            if obj is not None:
+                try:
+                    obj.release()
+                except Exception:  # pragma: no cover - best effort at teardown
+                    pass
+        self._programs.clear()
+        self._tables.clear()
+        self._buffers.clear()
+        self._targets.clear()
+        self._poly_vao.clear()
+        self._volume_tex = None
+        if self._own_context:
+            self.ctx.release()
+
+    def __del__(self):  # pragma: no cover - depends on the garbage collector
+        try:
+            self.release()
+        except Exception:
+            pass
+
+    def _check_alive(self):
+        if self._released:
+            raise RuntimeError("this Renderer has been released; create a new one")
+
+    def invalidate(self):
+        """Forget the uploaded volume (call after changing ``volume.data`` in place)."""
+        self._volume_key = None
+
+    def __repr__(self):
+        state = "released" if self._released else self.renderer_string
+        return f"Renderer({state})"
+
+    # ------------------------------------------------------------------ GL resources
+    def _program(self, vertex, fragment=None, **defines):
+        key = (vertex, fragment, tuple(sorted(defines.items())))
+        prog = self._programs.get(key)
+        if prog is None:
+            if vertex.endswith(".comp"):
+                prog = compile_compute(self.ctx, vertex, defines=defines)
+            else:
+                prog = compile_program(self.ctx, vertex, fragment, defines=defines)
+            self._programs[key] = prog
+        return prog
+
+    def _upload_volume(self, volume):
+        key = (id(volume), volume.data.__array_interface__["data"][0], volume.data.shape,
+               volume.data.dtype.str)
+        if self._volume_key == key and self._volume_ref is not None and self._volume_ref() is volume:
+            return
+        data = volume.data
+        nz, ny, nx = data.shape
+        limit = self.max_3d_texture_size
+        if max(nx, ny, nz) > limit:
+            raise ValueError(f"volume of {nx}x{ny}x{nz} voxels (x, y, z) exceeds this driver's 3-D "
+                             f"texture limit of {limit} per axis; downsample it first")
+        fmt = _TEX_FORMAT.get(data.dtype)
+        if fmt is None:
+            if data.dtype.kind not in "uif":
+                raise TypeError(f"cannot upload volume data of dtype {data.dtype}")
+            data = data.astype(np.float32)  # float64 / 64-bit ints: float32 on the GPU
+            fmt = _TEX_FORMAT[np.dtype(np.float32)]
+        if self._volume_tex is not None:
+            self._volume_tex.release()
+            self._volume_tex = None
+        try:
+            tex = self.ctx.texture3d((nx, ny, nz), 1, data=np.ascontiguousarray(data).tobytes(),
+                                     dtype=fmt[0], alignment=1)
+        except Exception as exc:
+            raise MemoryError(f"could not upload a {nx}x{ny}x{nz} {data.dtype} volume "
+                              f"({data.nbytes / 2**20:.0f} MiB) to the GPU: {exc}") from exc
+        tex.filter = (self.ctx.NEAREST if False else 0x2600, 0x2600)  # GL_NEAREST
+        tex.repeat_x = tex.repeat_y = tex.repeat_z = False
+        self._volume_tex = tex
+        self._volume_kind = fmt[1]
+        self._volume_key = key
+        self._volume_ref = weakref.ref(volume)
+
+    def _table(self, name, values, components=1):
+        values = np.ascontiguousarray(values, dtype=np.float32)
+        n = values.shape[0]
+        key = (name, n, components)
+        tex = self._tables.get(key)
+        if tex is None:
+            tex = self.ctx.texture((n, 1), components, dtype="f4")
+            tex.filter = (0x2600, 0x2600)
+            self._tables[key] = tex
+        tex.write(values.tobytes())
+        return tex
+
+    def _buffer(self, name, nbytes):
+        buf = self._buffers.get(name)
+        if buf is None or buf.size < nbytes:
+            if buf is not None:
+                buf.release()
+            buf = self.ctx.buffer(reserve=max(int(nbytes), 16))
+            self._buffers[name] = buf
+        return buf
+
+    # ------------------------------------------------------------------ common setup
+    def _prepare(self, volume, tf, camera, bins, slices, interpolation, opacity_unit):
+        self._check_alive()
+        if not isinstance(volume, Volume):
+            raise TypeError(f"volume must be a vdtf.Volume, got {type(volume).__name__}")
+        bins = check_bins(bins)
+        check_interpolation(interpolation)
+        if self.size is not None:
+            camera = camera.with_size(self.size)
+        plan = plan_slices(volume, camera, slices, opacity_unit)
+        a = opacity_table(tf, bins)
+        ext = extinction(a)
+        self._upload_volume(volume)
+        defines = dict(DATA_KIND=self._volume_kind, INTERP_LINEAR=int(interpolation == "linear"),
+                       HAS_NONFINITE=int(bool(volume.has_nonfinite) and self._volume_kind == 0))
+        return bins, plan, a, ext, defines
+
+    def _set_uniforms(self, prog, volume, plan, bins, ext):
+        cam = plan.camera
+        w, h = cam.size
+        spacing = np.asarray(volume.spacing, dtype=np.float64)
+        origin = np.asarray(volume.origin, dtype=np.float64)
+        if cam.projection == "perspective":
+            t = math.tan(math.radians(cam.fov) / 2.0)
+            hw, hh = t * cam.aspect, t
+        else:
+            hh = cam.height / 2.0
+            hw = hh * cam.aspect
+        lo, hi = volume.value_range
+        values = {
+            "u_size": (w, h),
+            "u_dims": tuple(int(v) for v in volume.dims),
+            "u_eye": tuple((cam.eye - origin) / spacing),
+            "u_fwd": tuple(cam.forward),
+            "u_right_h": tuple(cam.right * hw),
+            "u_up_h": tuple(cam.up * hh),
+            "u_inv_spacing": tuple(1.0 / spacing),
+            "u_perspective": int(cam.projection == "perspective"),
+            "u_d0": plan.d0,
+            "u_ds": plan.ds,
+            "u_ds_over_u": plan.ds / plan.unit,
+            "u_slices": plan.slices,
+            "u_range": (lo, hi),
+            "u_span": hi - lo,
+            "u_bins": bins,
+        }
+        for name, value in values.items():
+            if name in prog:
+                prog[name].value = value
+        self._volume_tex.use(0)
+        self._bind(prog, "u_volume", 0)
+        self._table("ext", np.minimum(ext, 3.0e38)).use(1)
+        self._bind(prog, "u_ext", 1)
+
+    @staticmethod
+    def _bind(prog, name, unit):
+        if name in prog:
+            prog[name].value = unit
+
+    def _groups(self, plan):
+        w, h = plan.camera.size
+        return (w + _LOCAL - 1) // _LOCAL, (h + _LOCAL - 1) // _LOCAL
+
+    @staticmethod
+    def _image_from_rows(arr, w, h, c):
+        """GL rows (bottom first) to a numpy image (top first)."""
+        return np.ascontiguousarray(arr.reshape(h, w, c)[::-1])
+
+    # ------------------------------------------------------------------ compute path
+    def _compute(self, volume, plan, bins, ext, defines, *, histogram=False, color=None,
+                 weights=None, adjoint=None, bare=False):
+        """One dispatch of ``raycast.comp``; returns the requested outputs."""
+        w, h = plan.camera.size
+        gx, gy = self._groups(plan)
+        d = dict(defines, BINS=bins)
+        if histogram:
+            d["HISTOGRAM"] = 1
+            if bins <= _SHARED_HIST_MAX_BINS:
+                d["SHARED_HIST"] = 1
+        if color is not None:
+            d["COLOR"] = 1
+        if weights is not None:
+            d["WEIGHTS"] = 1
+        if adjoint is not None:
+            d["ADJOINT"] = 1
+            if bins <= _SHARED_GRAD_MAX_BINS:
+                d["SHARED_GRAD"] = 1
+        if bare:
+            d["BARE"] = 1
+        prog = self._program("raycast.comp", **d)
+        self._set_uniforms(prog, volume, plan, bins, ext)
+        out = {}
+        if histogram:
+            hist = self._buffer("hist", 12 * bins)
+            hist.clear()
+            hist.bind_to_storage_buffer(0)
+        if color is not None:
+            img = self._buffer("image", 16 * w * h)
+            img.bind_to_storage_buffer(1)
+            self._table("colors", np.column_stack([color, np.ones(bins)]), 4).use(2)
+            self._bind(prog, "u_colors", 2)
+        if bare:
+            tb = self._buffer("trans", 4 * w * h)
+            tb.bind_to_storage_buffer(1)
+        if weights is not None or adjoint is not None:
+            sums = self._buffer("sums", 8 * w * h)
+            sums.bind_to_storage_buffer(2)
+            self._table("weights", weights if weights is not None else adjoint["w"]).use(3)
+            self._bind(prog, "u_weights", 3)
+        if adjoint is not None:
+            copies = gx * gy if "SHARED_GRAD" in d else 1
+            grad = self._buffer("grad", 4 * bins * copies)
+            grad.clear()
+            grad.bind_to_storage_buffer(3)
+            self._table("dtau", adjoint["dtau"]).use(4)
+            self._bind(prog, "u_dtau", 4)
+            prog["u_ibar"].value = adjoint["ibar"]
+            prog["u_inv_total"].value = adjoint["inv_total"]
+        if not plan.empty:
+            prog.run(gx, gy, 1)
+        if histogram:
+            words = np.frombuffer(hist.read(size=12 * bins), dtype=np.uint32)
+            out["vh"] = _fixed_to_float(words) if not plan.empty else np.zeros(bins)
+        if color is not None:
+            rgba = np.frombuffer(img.read(size=16 * w * h), dtype=np.float32)
+            out["image"] = self._image_from_rows(rgba, w, h, 4) if not plan.empty \
+                else np.zeros((h, w, 4), np.float32)
+        if bare:
+            out["transmittance"] = self._image_from_rows(
+                np.frombuffer(tb.read(size=4 * w * h), dtype=np.float32), w, h, 1)[..., 0]
+        if weights is not None:
+            s = np.frombuffer(sums.read(size=8 * w * h), dtype=np.float32).reshape(-1, 2)
+            out["sums"] = s if not plan.empty else np.zeros((w * h, 2), np.float32)
+        if adjoint is not None:
+            copies = gx * gy if "SHARED_GRAD" in d else 1
+            g = np.frombuffer(grad.read(size=4 * bins * copies), dtype=np.float32)
+            out["grad"] = g.reshape(copies, bins).astype(np.float64).sum(axis=0)
+        return out
+
+    # ------------------------------------------------------------------ slice path
+    def _slice_polygons(self, volume, plan):
+        """NDC polygons (expanded by 2 pixels) of the box cut by each slice plane."""
+        cam = plan.camera
+        lo, hi = plan.box_lo, plan.box_hi
+        corners = np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]]
+                            for k in (0, 1) for j in (0, 1) for i in (0, 1)])
+        edges = [(a, b) for a in range(8) for b in range(a + 1, 8)
+                 if bin(a ^ b).count("1") == 1]
+        depth = (corners - cam.eye) @ cam.forward
+        w, h = cam.size
+        if cam.projection == "perspective":
+            t = math.tan(math.radians(cam.fov) / 2.0)
+            hw, hh = t * cam.aspect, t
+        else:
+            hh = cam.height / 2.0
+            hw = hh * cam.aspect
+        margin = np.array([4.0 / w, 4.0 / h])
+        polys = []
+        for z in plan.depths:
+            pts = []
+            for a, b in edges:
+                da, db = depth[a] - z, depth[b] - z
+                if (da <= 0.0 <= db) or (db <= 0.0 <= da):
+                    if da == db:
+                        pts += [corners[a], corners[b]]
+                    else:
+                        s = da / (da - db)
+                        pts.append(corners[a] + s * (corners[b] - corners[a]))
+            if len(pts) < 3:
+                polys.append(None)
+                continue
+            q = np.array(pts) - cam.eye
+            x = q @ cam.right
+            y = q @ cam.up
+            if cam.projection == "perspective":
+                x = x / (z * hw)
+                y = y / (z * hh)
+            else:
+                x = x / hw
+                y = y / hh
+            p = np.column_stack([x, y])
+            c = p.mean(axis=0)
+            rel = p - c
+            n = np.linalg.norm(rel / margin, axis=1, keepdims=True)
+            p = p + rel / np.maximum(n, 1e-12) * 1.0 + np.sign(rel) * margin
+            polys.append(p)
+        return polys
+
+    @staticmethod
+    def _hull(points):
+        pts = sorted(set(map(tuple, np.round(points, 9))))
+        if len(pts) < 3:
+            return np.array(pts)
+
+        def cross(o, a, b):
+            return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+        lower, upper = [], []
+        for p in pts:
+            while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+                lower.pop()
+            lower.append(p)
+        for p in reversed(pts):
+            while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+                upper.pop()
+            upper.append(p)
+        return np.array(lower[:-1] + upper[:-1])
+
+    def _target(self, key, size, components, dtype="f4"):
+        tgt = self._targets.get(key)
+        if tgt is None or tgt[0].size != size:
+            if tgt is not None:
+                for o in tgt:
+                    o.release()
+            tex = self.ctx.texture(size, components, dtype=dtype)
+            tex.filter = (0x2600, 0x2600)
+            fbo = self.ctx.framebuffer(color_attachments=[tex])
+            tgt = (tex, fbo)
+            self._targets[key] = tgt
+        return tgt
+
+    def _pingpong(self, size, color, samples):
+        key = ("pp", size, color, samples)
+        tgt = self._targets.get(key)
+        if tgt is None:
+            comps = 4 if color else 1
+            t0 = self.ctx.texture(size, comps, dtype="f4")
+            t1 = self.ctx.texture(size, comps, dtype="f4")
+            objs = [t0, t1]
+            att = []
+            st = None
+            if samples:
+                st = self.ctx.texture(size, 2, dtype="f4")
+                objs.append(st)
+            for t in (t0, t1):
+                t.filter = (0x2600, 0x2600)
+                fb = self.ctx.framebuffer(color_attachments=[t] + ([st] if st else []))
+                att.append(fb)
+                objs.append(fb)
+            sfb = None
+            if samples:
+                st.filter = (0x2600, 0x2600)
+                sfb = self.ctx.framebuffer(color_attachments=[st])
+                objs.append(sfb)
+            tgt = tuple(objs)
+            self._targets[key] = tgt
+            self._targets[key + ("map",)] = ()
+            self._pp_map = getattr(self, "_pp_map", {})
+            self._pp_map[key] = (t0, t1, st, att[0], att[1], sfb)
+        return self._pp_map[key]
+
+    def _slices(self, volume, plan, bins, ext, defines, *, color=None, consumer=None):
+        """Composite slice by slice with ping-pong textures; call ``consumer(k, rows)`` after
+        each slice with the sample texture filled (``rows``: bottom-first pixel row range)."""
+        ctx = self.ctx
+        cam = plan.camera
+        w, h = cam.size
+        samples = consumer is not None
+        t0, t1, st, fb0, fb1, sfb = self._pingpong((w, h), color is not None, samples)
+        init = (0.0, 0.0, 0.0, 1.0) if color is not None else (1.0, 0.0, 0.0, 0.0)
+        for fb in (fb0, fb1):
+            fb.use()
+            fb.clear(*init)
+        if plan.empty:
+            return (t1 if plan.slices % 2 else t0)
+        d = dict(defines)
+        if color is not None:
+            d["COLOR"] = 1
+        if samples:
+            d["SAMPLES"] = 1
+        prog = self._program("slice.vert", "slice.frag", **d)
+        self._set_uniforms(prog, volume, plan, bins, ext)
+        if color is not None:
+            self._table("colors", np.column_stack([color, np.ones(bins)]), 4).use(2)
+            self._bind(prog, "u_colors", 2)
+        if self._poly_vbo is None:
+            self._poly_vbo = ctx.buffer(reserve=8 * 64)
+        vao = self._poly_vao.get(id(prog))
+        if vao is None:
+            vao = ctx.vertex_array(prog, [(self._poly_vbo, "2f", "in_pos")])
+            self._poly_vao[id(prog)] = vao
+        polys = self._slice_polygons(volume, plan)
+        ctx.disable(ctx.BLEND)
+        prev_poly = None
+        textures = (t0, t1)
+        fbs = (fb0, fb1)
+        for k in range(plan.slices):
+            poly = polys[k]
+            pts = [p for p in (poly, prev_poly) if p is not None]
+            prev_poly = poly
+            if samples:
+                sfb.use()
+                sfb.clear(0.0, 0.0, 0.0, 0.0)
+            out_fb = fbs[k % 2]
+            in_tex = textures[(k + 1) % 2]
+            if not pts:
+                # nothing changes: still carry the transmittance into the output texture
+                pts = [np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])]
+            hull = self._hull(np.vstack(pts))
+            if len(hull) < 3:
+                continue
+            hull = np.clip(hull, -1.5, 1.5).astype(np.float32)
+            self._poly_vbo.write(hull.tobytes())
+            out_fb.use()
+            in_tex.use(5)
+            prog["u_prev"].value = 5
+            prog["u_slice"].value = k
+            vao.render(ctx.TRIANGLE_FAN, vertices=len(hull))
+            if samples and poly is not None:
+                ys = (poly[:, 1] + 1.0) * 0.5 * h
+                rows = (max(int(math.floor(ys.min())) - 1, 0), min(int(math.ceil(ys.max())) + 1, h - 1))
+                if rows[1] >= rows[0]:
+                    consumer(k, rows, st)
+        return textures[(plan.slices - 1) % 2]
+
+    def _scatter_histogram(self, volume, plan, bins, ext, defines):
+        ctx = self.ctx
+        w, h = plan.camera.size
+        blocks = (w * h + _BLOCK - 1) // _BLOCK
+        rows = min(_MAX_ROWS, plan.slices * blocks, self.max_texture_size)
+        tex, fbo = self._target(("scatter", bins), (bins, rows), 1)
+        fbo.use()
+        fbo.clear(0.0)
+        prog = self._program("scatter.vert", "scatter.frag")
+        if self._point_vao is None or self._point_vao.program is not prog:
+            if self._point_vao is not None:
+                self._point_vao.release()
+            self._point_vao = ctx.vertex_array(prog, [])
+        prog["u_size"].value = (w, h)
+        prog["u_bins"].value = bins
+        prog["u_rows"].value = rows
+        prog["u_block"].value = _BLOCK
+        prog["u_samples"].value = 6
+
+        def consumer(k, pixel_rows, samples_tex):
+            fbo.use()
+            ctx.enable(ctx.BLEND)
+            ctx.blend_func = ctx.ONE, ctx.ONE
+            ctx.blend_equation = ctx.FUNC_ADD
+            samples_tex.use(6)
+            prog["u_row"].value = (k * blocks) % rows
+            first = pixel_rows[0] * w
+            count = (pixel_rows[1] - pixel_rows[0] + 1) * w
+            self._point_vao.render(ctx.POINTS, vertices=count, first=first)
+            ctx.disable(ctx.BLEND)
+
+        self._slices(volume, plan, bins, ext, defines, consumer=consumer)
+        data = np.frombuffer(tex.read(), dtype=np.float32).reshape(rows, bins)
+        return data.astype(np.float64).sum(axis=0)
+
+    def _gather_histogram(self, volume, plan, bins, ext, defines):
+        ctx = self.ctx
+        w, h = plan.camera.size
+        tx = (w + _TILE - 1) // _TILE
+        ty = (h + _TILE - 1) // _TILE
+        ntiles = tx * ty
+        if ntiles > self.max_texture_size:
+            raise ValueError(f"image {w}x{h} needs {ntiles} gather tiles, more than this driver's "
+                             f"texture limit {self.max_texture_size}")
+        tex, fbo = self._target(("gather", bins), (bins, ntiles), 1)
+        fbo.use()
+        fbo.clear(0.0)
+        prog = self._program("quad.vert", "gather.frag", TILE=_TILE)
+        if self._quad_vao is None:
+            self._quad_vao = {}
+        vao = self._quad_vao.get(id(prog)) if isinstance(self._quad_vao, dict) else None
+        if vao is None:
+            vao = ctx.vertex_array(prog, [])
+            self._poly_vao[("quad", id(prog))] = vao
+            self._quad_vao[id(prog)] = vao
+        prog["u_size"].value = (w, h)
+        prog["u_tiles_x"].value = tx
+        prog["u_samples"].value = 6
+
+        def consumer(k, pixel_rows, samples_tex):
+            fbo.use()
+            ctx.enable(ctx.BLEND)
+            ctx.blend_func = ctx.ONE, ctx.ONE
+            ctx.blend_equation = ctx.FUNC_ADD
+            samples_tex.use(6)
+            r0 = (pixel_rows[0] // _TILE) * tx
+            r1 = (pixel_rows[1] // _TILE + 1) * tx
+            fbo.viewport = (0, r0, bins, r1 - r0)
+            vao.render(ctx.TRIANGLE_STRIP, vertices=4)
+            fbo.viewport = (0, 0, bins, ntiles)
+            ctx.disable(ctx.BLEND)
+
+        self._slices(volume, plan, bins, ext, defines, consumer=consumer)
+        # hierarchical reduction: 16 tiles -> 1 per level, the last level summed in float64
+        factor = 16
+        red = self._program("quad.vert", "reduce.frag", FACTOR=factor)
+        rvao = self._poly_vao.get(("quad", id(red)))
+        if rvao is None:
+            rvao = ctx.vertex_array(red, [])
+            self._poly_vao[("quad", id(red))] = rvao
+        src, rows, level = tex, ntiles, 0
+        while rows > factor:
+            out_rows = (rows + factor - 1) // factor
+            dst, dfb = self._target(("reduce", bins, level), (bins, out_rows), 1)
+            dfb.use()
+            src.use(6)
+            red["u_input"].value = 6
+            red["u_rows_in"].value = rows
+            rvao.render(ctx.TRIANGLE_STRIP, vertices=4)
+            src, rows, level = dst, out_rows, level + 1
+        data = np.frombuffer(src.read(), dtype=np.float32).reshape(rows, bins)
+        return data.astype(np.float64).sum(axis=0)
+
+    # ------------------------------------------------------------------ public API
+    def visibility_histogram(self, volume, tf, camera, *, bins=256, slices=256,
+                             interpolation="linear", opacity_unit=None, method="auto"):
+        """The visibility histogram on the GPU (paper eq. 4); same keywords as
+        :func:`vdtf.reference.visibility_histogram`.
+
+        Parameters
+        ----------
+        method : {"auto", "compute", "scatter", "gather"}
+            ``"scatter"``: the paper's method, one point per sample into a ``bins × rows`` float
+            target with additive blending (rows split by slice and pixel block, summed in
+            float64). ``"gather"``: per-tile local histograms reduced hierarchically.
+            ``"compute"``: one compute pass per pixel over all slices, accumulating per
+            workgroup in shared memory as 96-bit fixed point (exact to 2⁻⁴⁸ pixel per sample
+            and deterministic). ``"auto"``: the fastest exact method here (``"compute"``).
+
+        Returns
+        -------
+        VisibilityHistogram
+            ``vh.method`` says which method ran; no colour work is done.
+        """
+        if method not in HISTOGRAM_METHODS:
+            raise ValueError(f"method must be one of {HISTOGRAM_METHODS}, got {method!r}")
+        bins, plan, a, ext, defines = self._prepare(volume, tf, camera, bins, slices,
+                                                    interpolation, opacity_unit)
+        if method == "auto":
+            method = "compute"
+        t0 = time.perf_counter()
+        if method == "compute":
+            vh = self._compute(volume, plan, bins, ext, defines, histogram=True)["vh"]
+        elif method == "scatter":
+            vh = self._scatter_histogram(volume, plan, bins, ext, defines)
+        else:
+            vh = self._gather_histogram(volume, plan, bins, ext, defines)
+        info = {"slices": plan.slices, "slice_spacing": plan.ds, "first_depth": plan.d0,
+                "opacity_unit": plan.unit, "interpolation": interpolation,
+                "size": plan.camera.size, "seconds": time.perf_counter() - t0,
+                "renderer": self.renderer_string}
+        return VisibilityHistogram(vh, volume.value_range, method=method, tf=tf, volume=volume,
+                                   info=info)
+
+    def render(self, volume, tf, camera, *, slices=256, colormap=None, bins=256,
+               interpolation="linear", opacity_unit=None, background=None, method="auto"):
+        """Render ``volume``; float32 ``(H, W, 4)`` premultiplied RGBA, row 0 at the top.
+
+        Same keywords and result as :func:`vdtf.reference.render`. ``method="slices"`` draws
+        one polygon per view-aligned slice with the accumulation ping-ponged between two
+        textures; ``"compute"`` walks the same planes per pixel in one pass; ``"auto"`` picks the
+        faster here (``"compute"``).
+        """
+        from ..transfer import colormap_table
+
+        if method not in RENDER_METHODS:
+            raise ValueError(f"method must be one of {RENDER_METHODS}, got {method!r}")
+        bins, plan, a, ext, defines = self._prepare(volume, tf, camera, bins, slices,
+                                                    interpolation, opacity_unit)
+        colours = colormap_table(resolve_colormap(colormap, tf), bins)
+        w, h = plan.camera.size
+        if method in ("auto", "compute"):
+            img = self._compute(volume, plan, bins, ext, defines, color=colours)["image"]
+        else:
+            tex = self._slices(volume, plan, bins, ext, defines, color=colours)
+            acc = np.frombuffer(tex.read(), dtype=np.float32)
+            img = self._image_from_rows(acc, w, h, 4)
+            img[..., 3] = 1.0 - img[..., 3]
+        img = np.array(img, dtype=np.float32)
+        if background is not None:
+            bg = np.asarray(background, dtype=np.float32).reshape(-1)
+            if bg.size != 3 or not np.all(np.isfinite(bg)):
+                raise ValueError(f"background must be 3 finite numbers (r, g, b), got {background!r}")
+            img[..., :3] += (1.0 - img[..., 3:4]) * bg
+        return img
+
+    def transmittance(self, volume, tf, camera, *, slices=256, bins=256, interpolation="linear",
+                      opacity_unit=None):
+        """Only sample, classify and composite: the final transmittance per pixel ``(H, W)``.
+
+        The lower bound for any histogram pass over the same samples (used by the benchmarks).
+        """
+        bins, plan, a, ext, defines = self._prepare(volume, tf, camera, bins, slices,
+                                                    interpolation, opacity_unit)
+        return self._compute(volume, plan, bins, ext, defines, bare=True)["transmittance"]
+
+    def visibility_gradient(self, volume, tf, camera, importance, *, normalized=True, bins=256,
+                            slices=256, interpolation="linear", opacity_unit=None):
+        """``V = Σ I·VH`` (normalized or raw) and ``∂V/∂A`` in two GPU passes (DESIGN §4).
+
+        Same keywords and result as :func:`vdtf.reference.visibility_gradient`. The forward
+        pass computes the VH and, per pixel, ``Σ I·c`` and ``Σ c``; the adjoint pass walks the
+        rays again and adds ``∂L/∂τ_k · r_k/(1 − A[b_k])`` into per-workgroup float32
+        histograms (float atomics: the order of additions inside a workgroup is not fixed, so
+        the gradient is reproducible to float32 rounding, not bit for bit), summed in float64.
+        """
+        bins, plan, a, ext, defines = self._prepare(volume, tf, camera, bins, slices,
+                                                    interpolation, opacity_unit)
+        imp = _weights_table(importance, bins)
+        fwd = self._compute(volume, plan, bins, ext, defines, histogram=True, weights=imp)
+        vh = fwd["vh"]
+        hist = VisibilityHistogram(vh, volume.value_range, method="compute", tf=tf,
+                                   volume=volume, info={"slices": plan.slices,
+                                                        "renderer": self.renderer_string})
+        total = float(vh.sum())
+        if normalized:
+            if total <= 0.0:
+                return VisibilityGradient(hist, 0.0, np.zeros(bins), True, {"visible": False})
+            ibar = float(imp @ vh) / total
+            w = (imp - ibar) / total
+            adj = {"w": w, "ibar": ibar, "inv_total": 1.0 / total}
+            value = ibar
+        else:
+            w = imp
+            adj = {"w": imp, "ibar": 0.0, "inv_total": 1.0}
+            value = float(imp @ vh)
+        adj["dtau"] = 1.0 / (1.0 - np.minimum(a, OPACITY_CLAMP))
+        grad = self._compute(volume, plan, bins, ext, defines, adjoint=adj)["grad"]
+        return VisibilityGradient(hist, value, grad, normalized,
+                                  {"visible": total > 0.0, "importance_mean": value})
