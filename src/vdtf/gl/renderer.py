@@ -10,6 +10,7 @@ agree with the float64 reference up to float32 rounding.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 import weakref
@@ -42,6 +43,18 @@ _MAX_ROWS = 4096     # scatter: rows of the target
 _SHARED_HIST_MAX_BINS = 2048
 _SHARED_GRAD_MAX_BINS = 4096
 _FIXED_SCALE = 2.0 ** -48
+_NEAREST = 0x2600  # GL_NEAREST
+
+
+def _current(method):
+    """Run a public method with this renderer's context made current (and restore the old one),
+    so that several renderers and contexts can be used side by side."""
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        self._check_alive()
+        with self.ctx:
+            return method(self, *args, **kwargs)
+    return wrapper
 
 
 def _fixed_to_float(words):
@@ -95,8 +108,6 @@ class Renderer:
         self._tables = {}
         self._buffers = {}
         self._targets = {}
-        self._quad_vao = None
-        self._point_vao = None
         self._poly_vbo = None
         self._poly_vao = {}
         limits = self.ctx.info
@@ -116,7 +127,11 @@ class Renderer:
         if self._released:
             return
         self._released = True
-        objs = [self._volume_tex, self._quad_vao, self._point_vao, self._poly_vbo]
+        try:
+            self.ctx.__enter__()
+        except Exception:  # pragma: no cover - context already gone
+            pass
+        objs = [self._volume_tex, self._poly_vbo]
         objs += list(self._poly_vao.values())
         objs += list(self._tables.values()) + list(self._buffers.values())
         for t in self._targets.values():
@@ -134,6 +149,10 @@ class Renderer:
         self._targets.clear()
         self._poly_vao.clear()
         self._volume_tex = None
+        try:
+            self.ctx.__exit__(None, None, None)
+        except Exception:  # pragma: no cover
+            pass
         if self._own_context:
             self.ctx.release()
 
@@ -193,7 +212,7 @@ class Renderer:
         except Exception as exc:
             raise MemoryError(f"could not upload a {nx}x{ny}x{nz} {data.dtype} volume "
                               f"({data.nbytes / 2**20:.0f} MiB) to the GPU: {exc}") from exc
-        tex.filter = (self.ctx.NEAREST if False else 0x2600, 0x2600)  # GL_NEAREST
+        tex.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
         tex.repeat_x = tex.repeat_y = tex.repeat_z = False
         self._volume_tex = tex
         self._volume_kind = fmt[1]
@@ -207,7 +226,7 @@ class Renderer:
         tex = self._tables.get(key)
         if tex is None:
             tex = self.ctx.texture((n, 1), components, dtype="f4")
-            tex.filter = (0x2600, 0x2600)
+            tex.filter = (_NEAREST, _NEAREST)
             self._tables[key] = tex
         tex.write(values.tobytes())
         return tex
@@ -436,41 +455,38 @@ class Renderer:
                 for o in tgt:
                     o.release()
             tex = self.ctx.texture(size, components, dtype=dtype)
-            tex.filter = (0x2600, 0x2600)
+            tex.filter = (_NEAREST, _NEAREST)
             fbo = self.ctx.framebuffer(color_attachments=[tex])
             tgt = (tex, fbo)
             self._targets[key] = tgt
         return tgt
 
     def _pingpong(self, size, color, samples):
-        key = ("pp", size, color, samples)
-        tgt = self._targets.get(key)
-        if tgt is None:
+        """Two transmittance (or colour) textures with their framebuffers, and optionally the
+        per-slice sample texture: ``(t0, t1, samples, fb0, fb1, samples_fb)``."""
+        key = ("pingpong", size, color, samples)
+        objs = self._targets.get(key)
+        if objs is None:
             comps = 4 if color else 1
-            t0 = self.ctx.texture(size, comps, dtype="f4")
-            t1 = self.ctx.texture(size, comps, dtype="f4")
-            objs = [t0, t1]
-            att = []
-            st = None
-            if samples:
-                st = self.ctx.texture(size, 2, dtype="f4")
-                objs.append(st)
-            for t in (t0, t1):
-                t.filter = (0x2600, 0x2600)
-                fb = self.ctx.framebuffer(color_attachments=[t] + ([st] if st else []))
-                att.append(fb)
-                objs.append(fb)
-            sfb = None
-            if samples:
-                st.filter = (0x2600, 0x2600)
-                sfb = self.ctx.framebuffer(color_attachments=[st])
-                objs.append(sfb)
-            tgt = tuple(objs)
-            self._targets[key] = tgt
-            self._targets[key + ("map",)] = ()
-            self._pp_map = getattr(self, "_pp_map", {})
-            self._pp_map[key] = (t0, t1, st, att[0], att[1], sfb)
-        return self._pp_map[key]
+            t0, t1 = (self.ctx.texture(size, comps, dtype="f4") for _ in range(2))
+            st = self.ctx.texture(size, 2, dtype="f4") if samples else None
+            for t in (t0, t1, st):
+                if t is not None:
+                    t.filter = (_NEAREST, _NEAREST)
+            extra = [st] if st is not None else []
+            fb0 = self.ctx.framebuffer(color_attachments=[t0] + extra)
+            fb1 = self.ctx.framebuffer(color_attachments=[t1] + extra)
+            sfb = self.ctx.framebuffer(color_attachments=[st]) if st is not None else None
+            objs = (t0, t1, st, fb0, fb1, sfb)
+            self._targets[key] = objs
+        return objs
+
+    def _fullscreen_vao(self, prog):
+        vao = self._poly_vao.get(("quad", id(prog)))
+        if vao is None:
+            vao = self.ctx.vertex_array(prog, [])
+            self._poly_vao[("quad", id(prog))] = vao
+        return vao
 
     def _slices(self, volume, plan, bins, ext, defines, *, color=None, consumer=None):
         """Composite slice by slice with ping-pong textures; call ``consumer(k, rows)`` after
@@ -545,10 +561,7 @@ class Renderer:
         fbo.use()
         fbo.clear(0.0)
         prog = self._program("scatter.vert", "scatter.frag")
-        if self._point_vao is None or self._point_vao.program is not prog:
-            if self._point_vao is not None:
-                self._point_vao.release()
-            self._point_vao = ctx.vertex_array(prog, [])
+        points = self._fullscreen_vao(prog)
         prog["u_size"].value = (w, h)
         prog["u_bins"].value = bins
         prog["u_rows"].value = rows
@@ -564,7 +577,7 @@ class Renderer:
             prog["u_row"].value = (k * blocks) % rows
             first = pixel_rows[0] * w
             count = (pixel_rows[1] - pixel_rows[0] + 1) * w
-            self._point_vao.render(ctx.POINTS, vertices=count, first=first)
+            points.render(ctx.POINTS, vertices=count, first=first)
             ctx.disable(ctx.BLEND)
 
         self._slices(volume, plan, bins, ext, defines, consumer=consumer)
@@ -584,13 +597,7 @@ class Renderer:
         fbo.use()
         fbo.clear(0.0)
         prog = self._program("quad.vert", "gather.frag", TILE=_TILE)
-        if self._quad_vao is None:
-            self._quad_vao = {}
-        vao = self._quad_vao.get(id(prog)) if isinstance(self._quad_vao, dict) else None
-        if vao is None:
-            vao = ctx.vertex_array(prog, [])
-            self._poly_vao[("quad", id(prog))] = vao
-            self._quad_vao[id(prog)] = vao
+        vao = self._fullscreen_vao(prog)
         prog["u_size"].value = (w, h)
         prog["u_tiles_x"].value = tx
         prog["u_samples"].value = 6
@@ -612,10 +619,7 @@ class Renderer:
         # hierarchical reduction: 16 tiles -> 1 per level, the last level summed in float64
         factor = 16
         red = self._program("quad.vert", "reduce.frag", FACTOR=factor)
-        rvao = self._poly_vao.get(("quad", id(red)))
-        if rvao is None:
-            rvao = ctx.vertex_array(red, [])
-            self._poly_vao[("quad", id(red))] = rvao
+        rvao = self._fullscreen_vao(red)
         src, rows, level = tex, ntiles, 0
         while rows > factor:
             out_rows = (rows + factor - 1) // factor
@@ -630,6 +634,7 @@ class Renderer:
         return data.astype(np.float64).sum(axis=0)
 
     # ------------------------------------------------------------------ public API
+    @_current
     def visibility_histogram(self, volume, tf, camera, *, bins=256, slices=256,
                              interpolation="linear", opacity_unit=None, method="auto"):
         """The visibility histogram on the GPU (paper eq. 4); same keywords as
@@ -670,6 +675,7 @@ class Renderer:
         return VisibilityHistogram(vh, volume.value_range, method=method, tf=tf, volume=volume,
                                    info=info)
 
+    @_current
     def render(self, volume, tf, camera, *, slices=256, colormap=None, bins=256,
                interpolation="linear", opacity_unit=None, background=None, method="auto"):
         """Render ``volume``; float32 ``(H, W, 4)`` premultiplied RGBA, row 0 at the top.
@@ -702,6 +708,7 @@ class Renderer:
             img[..., :3] += (1.0 - img[..., 3:4]) * bg
         return img
 
+    @_current
     def transmittance(self, volume, tf, camera, *, slices=256, bins=256, interpolation="linear",
                       opacity_unit=None):
         """Only sample, classify and composite: the final transmittance per pixel ``(H, W)``.
@@ -712,6 +719,7 @@ class Renderer:
                                                     interpolation, opacity_unit)
         return self._compute(volume, plan, bins, ext, defines, bare=True)["transmittance"]
 
+    @_current
     def visibility_gradient(self, volume, tf, camera, importance, *, normalized=True, bins=256,
                             slices=256, interpolation="linear", opacity_unit=None):
         """``V = Σ I·VH`` (normalized or raw) and ``∂V/∂A`` in two GPU passes (DESIGN §4).

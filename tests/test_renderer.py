@@ -1,0 +1,217 @@
+"""The GPU renderer against the float64 reference (runs on Mesa llvmpipe in CI)."""
+
+import gc
+
+import numpy as np
+import pytest
+
+import vdtf
+from vdtf import reference as ref
+
+from conftest import rel_l1
+
+METHODS = ("compute", "scatter", "gather")
+
+
+def _smooth_noise(dtype):
+    return vdtf.datasets.noise((20, 24, 28), seed=5, smoothness=2.5, dtype=dtype)
+
+
+VOLUMES = {
+    "tooth": lambda: vdtf.datasets.tooth(),
+    "shells": lambda: vdtf.datasets.shells(32, smooth=1.0),
+    "noise-u8": lambda: _smooth_noise(np.uint8),
+    "noise-u16": lambda: _smooth_noise(np.uint16),
+    "noise-i16": lambda: vdtf.Volume(_smooth_noise(np.uint16).data.astype(np.int32)
+                                     .__sub__(32768).astype(np.int16)),
+    "noise-f32": lambda: _smooth_noise(np.float32),
+}
+CAMERAS = {
+    "ortho-face": dict(azimuth=0, elevation=0, projection="orthographic"),
+    "ortho-oblique": dict(azimuth=37, elevation=23, projection="orthographic"),
+    "persp-face": dict(azimuth=90, elevation=0, projection="perspective"),
+    "persp-oblique": dict(azimuth=-52, elevation=31, projection="perspective"),
+}
+TF = vdtf.GaussianMixture([0.25, 0.55, 0.8], [0.08, 0.05, 0.1], [0.3, 0.6, 0.9])
+
+
+@pytest.fixture(scope="module")
+def volumes():
+    return {k: f() for k, f in VOLUMES.items()}
+
+
+@pytest.mark.parametrize("vol_name", list(VOLUMES))
+@pytest.mark.parametrize("cam_name", list(CAMERAS))
+@pytest.mark.parametrize("interpolation,tol", [("nearest", 1e-4), ("linear", 1e-3)])
+def test_methods_agree_with_reference(renderer, volumes, vol_name, cam_name, interpolation, tol):
+    vol = volumes[vol_name]
+    cam = vdtf.Camera.orbit(size=(29, 23), **CAMERAS[cam_name])
+    kw = dict(bins=64, slices=40, interpolation=interpolation)
+    expected = ref.visibility_histogram(vol, TF, cam, **kw)
+    assert expected.total > 1.0
+    for method in METHODS:
+        vh = renderer.visibility_histogram(vol, TF, cam, method=method, **kw)
+        assert vh.method == method
+        assert vh.values.dtype == np.float64
+        assert rel_l1(vh, expected) <= tol, (method, rel_l1(vh, expected))
+
+
+@pytest.mark.parametrize("method", ["compute", "slices"])
+@pytest.mark.parametrize("projection", ["orthographic", "perspective"])
+def test_render_matches_reference_and_histogram(renderer, method, projection):
+    vol = vdtf.datasets.shells(32, smooth=1.0)
+    cam = vdtf.Camera.orbit(30, 20, projection=projection, size=(31, 27))
+    img = renderer.render(vol, TF, cam, slices=48, bins=64, method=method)
+    assert img.dtype == np.float32 and img.shape == (27, 31, 4)
+    expected = ref.render(vol, TF, cam, slices=48, bins=64)
+    assert np.abs(img - expected).max() < 1e-4
+    vh = renderer.visibility_histogram(vol, TF, cam, slices=48, bins=64)
+    assert vh.total == pytest.approx(float(img[..., 3].astype(np.float64).sum()), rel=1e-4)
+
+
+def test_image_orientation_matches_reference(renderer):
+    # a block in one corner of the volume must appear in the same image corner
+    data = np.zeros((16, 16, 16), np.float32)
+    data[:, 10:, 12:] = 1.0
+    vol = vdtf.Volume(data)
+    cam = vdtf.Camera.look_at((7.5, 7.5, 60), (7.5, 7.5, 7.5), up=(0, 1, 0),
+                              projection="orthographic", height=15.0, size=(12, 12))
+    tf = vdtf.GaussianMixture([1.0], [0.1], [0.9])
+    img = renderer.render(vol, tf, cam, slices=32, bins=16)
+    expected = ref.render(vol, tf, cam, slices=32, bins=16)
+    np.testing.assert_allclose(img, expected, atol=1e-5)
+    # x to the right and y up: the block (high x, high y) is in the top-right corner
+    assert img[:2, -2:, 3].min() > 0.5 and img[-3:, :3, 3].max() < 1e-12
+
+
+def test_background_is_composited(renderer):
+    vol = vdtf.datasets.shells(16)
+    cam = vdtf.Camera.orbit(10, 10, size=(16, 16))
+    img = renderer.render(vol, TF, cam, slices=16, bins=32, background=(1, 1, 1))
+    plain = renderer.render(vol, TF, cam, slices=16, bins=32)
+    np.testing.assert_allclose(img[..., :3], plain[..., :3] + (1 - plain[..., 3:4]), atol=1e-6)
+
+
+def test_gradient_matches_reference(renderer):
+    vol = _smooth_noise(np.uint8)
+    cam = vdtf.Camera.orbit(30, 20, size=(24, 24))
+    imp = np.linspace(0, 1, 32) ** 2
+    for normalized in (True, False):
+        g_ref = ref.visibility_gradient(vol, TF, cam, imp, normalized=normalized, bins=32,
+                                        slices=32)
+        g_gpu = renderer.visibility_gradient(vol, TF, cam, imp, normalized=normalized, bins=32,
+                                             slices=32)
+        assert g_gpu.value == pytest.approx(g_ref.value, rel=1e-5)
+        scale = np.abs(g_ref.grad_opacity).max()
+        assert np.abs(g_gpu.grad_opacity - g_ref.grad_opacity).max() <= 1e-3 * scale
+
+
+def test_many_bins_use_global_accumulation(renderer):
+    vol = _smooth_noise(np.float32)
+    cam = vdtf.Camera.orbit(30, 20, size=(16, 16))
+    tf = vdtf.GaussianMixture([0.5], [0.3], [0.4])
+    expected = ref.visibility_histogram(vol, tf, cam, bins=4096, slices=24)
+    vh = renderer.visibility_histogram(vol, tf, cam, bins=4096, slices=24)
+    assert rel_l1(vh, expected) < 1e-3
+    g = renderer.visibility_gradient(vol, tf, cam, tf, bins=8192, slices=16)
+    g_ref = ref.visibility_gradient(vol, tf, cam, tf, bins=8192, slices=16)
+    scale = np.abs(g_ref.grad_opacity).max()
+    assert np.abs(g.grad_opacity - g_ref.grad_opacity).max() <= 2e-3 * scale
+
+
+def test_compute_histogram_is_deterministic(renderer):
+    vol = vdtf.datasets.tooth()
+    cam = vdtf.Camera.orbit(40, 10, size=(48, 48))
+    runs = [renderer.visibility_histogram(vol, TF, cam, bins=128, slices=64).values
+            for _ in range(3)]
+    assert all(np.array_equal(runs[0], r) for r in runs[1:])
+
+
+def test_view_missing_the_volume(renderer):
+    vol = vdtf.datasets.box((8, 8, 8))
+    cam = vdtf.Camera.look_at((100, 0, 0), (200, 0, 0), projection="perspective", size=(8, 8))
+    for method in METHODS:
+        vh = renderer.visibility_histogram(vol, TF, cam, bins=16, method=method)
+        assert vh.total == 0.0
+    assert renderer.render(vol, TF, cam, bins=16)[..., 3].max() == 0.0
+
+
+def test_renderer_size_overrides_camera(gl_context):
+    with vdtf.Renderer(size=(12, 10), context=gl_context) as r:
+        img = r.render(vdtf.datasets.shells(16), TF, vdtf.Camera.orbit(size=(64, 64)), slices=8)
+    assert img.shape == (10, 12, 4)
+
+
+def test_release_is_idempotent_and_final(gl_context):
+    r = vdtf.Renderer(context=gl_context)
+    r.visibility_histogram(vdtf.datasets.box((4, 4, 4)), TF, vdtf.Camera.orbit(size=(4, 4)),
+                           bins=8, slices=4)
+    r.release()
+    r.release()
+    with pytest.raises(RuntimeError, match="released"):
+        r.render(vdtf.datasets.box((4, 4, 4)), TF, vdtf.Camera.orbit(size=(4, 4)))
+
+
+def test_own_context_renderer():
+    with vdtf.Renderer() as r:
+        assert "GL_NO_ERROR" == r.ctx.error
+        vh = r.visibility_histogram(vdtf.datasets.box((4, 4, 4), value=1.0), TF,
+                                    vdtf.Camera.orbit(size=(4, 4)), bins=8, slices=4)
+    assert vh.total > 0
+
+
+def test_volume_uploaded_once(renderer):
+    vol = vdtf.datasets.shells(16)
+    cam = vdtf.Camera.orbit(size=(8, 8))
+    renderer.visibility_histogram(vol, TF, cam, bins=16, slices=8)
+    tex = renderer._volume_tex
+    renderer.visibility_histogram(vol, TF.with_params(TF.params * 0.9), cam, bins=16, slices=8)
+    assert renderer._volume_tex is tex
+    other = vdtf.datasets.shells(16)
+    renderer.visibility_histogram(other, TF, cam, bins=16, slices=8)
+    assert renderer._volume_tex is not tex
+
+
+def test_texture_dtype_follows_data(renderer):
+    cam = vdtf.Camera.orbit(size=(4, 4))
+    for dtype, nbytes in [(np.uint8, 1), (np.uint16, 2), (np.int16, 2), (np.float32, 4)]:
+        vol = vdtf.Volume(np.arange(64, dtype=dtype).reshape(4, 4, 4))
+        renderer.visibility_histogram(vol, TF, cam, bins=8, slices=4)
+        assert renderer._volume_tex.dtype[-1] == str(nbytes)
+
+
+def test_thousand_calls_leave_nothing_behind(renderer):
+    vol = vdtf.datasets.shells(12)
+    cam = vdtf.Camera.orbit(size=(8, 8))
+    ctx = renderer.ctx
+
+    def objects():
+        gc.collect()
+        return len(ctx.objects) if hasattr(ctx, "objects") else None
+
+    renderer.visibility_histogram(vol, TF, cam, bins=16, slices=4)
+    before = (objects(), len(renderer._programs), len(renderer._buffers), len(renderer._tables))
+    for i in range(1000):
+        renderer.visibility_histogram(vol, TF.with_params(TF.params * (1 - i / 2000)), cam,
+                                      bins=16, slices=4)
+    after = (objects(), len(renderer._programs), len(renderer._buffers), len(renderer._tables))
+    assert before == after
+
+
+def test_too_large_volume_is_refused(renderer):
+    limit = renderer.max_3d_texture_size
+    data = np.broadcast_to(np.zeros(1, np.uint8), (2, 2, limit + 1))
+    vol = vdtf.Volume(np.ascontiguousarray(data))
+    with pytest.raises(ValueError, match=str(limit)):
+        renderer.visibility_histogram(vol, TF, vdtf.Camera.orbit(size=(4, 4)), bins=8, slices=2)
+
+
+def test_bad_method_names(renderer):
+    vol = vdtf.datasets.box((4, 4, 4))
+    cam = vdtf.Camera.orbit(size=(4, 4))
+    with pytest.raises(ValueError, match="method"):
+        renderer.visibility_histogram(vol, TF, cam, method="magic")
+    with pytest.raises(ValueError, match="method"):
+        renderer.render(vol, TF, cam, method="raytrace")
+    with pytest.raises(ValueError, match="bins"):
+        renderer.visibility_histogram(vol, TF, cam, bins=1)
