@@ -22,6 +22,21 @@ REQUIRE_GL = os.environ.get("VDTF_REQUIRE_GL", "") not in ("", "0")
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
+def pytest_sessionstart(session):
+    """With VDTF_REQUIRE_GL set, stop at once (failing) if no OpenGL context can be made."""
+    if not REQUIRE_GL:
+        return
+    from vdtf.gl import GLUnavailableError, create_context
+
+    try:
+        ctx = create_context()
+    except GLUnavailableError as exc:
+        pytest.exit(f"VDTF_REQUIRE_GL is set but no OpenGL context can be created: {exc}",
+                    returncode=3)
+    print(f"OpenGL: {ctx.info['GL_RENDERER']} | {ctx.info['GL_VERSION']}")
+    ctx.release()
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if "renderer" in getattr(item, "fixturenames", ()) or \
