@@ -41,6 +41,8 @@ _LAZY = {
     "transfer": ("vdtf.transfer", None),
     "volume": ("vdtf.volume", None),
     "camera": ("vdtf.camera", None),
+    "sampling": ("vdtf.sampling", None),
+    "histogram": ("vdtf.histogram", None),
 }
 
 

@@ -1,0 +1,229 @@
+"""Visibility histogram: error against run time for every method (paper Figs. 4 and 5).
+
+For each data set and resolution r (an r×r window and r slices) it times the GPU methods
+("compute", "scatter", "gather") and the float64 numpy reference, and measures each one's error
+against a converged histogram (the GPU compute path at the finest sampling, itself checked
+against the float64 reference at equal settings). The error is the L1 distance of the normalized
+histograms (both sum to 1). It also prints, as ratios measured in the same run:
+
+* compute ÷ a bare shader that samples and composites the same samples (the limit);
+* reference ÷ compute;
+* ``render()`` ÷ pyvista's ``add_volume`` with the GPU mapper at the same window and sample
+  distance.
+
+Writes ``benchmarks/results/vh_error_vs_time.csv``, ``…_ratios.csv`` and a log-log plot.
+
+Usage::
+
+    python benchmarks/vh_error_vs_time.py                 # 64..512, foot + tooth
+    python benchmarks/vh_error_vs_time.py --sizes 64 128  # quicker
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import vdtf
+from vdtf import reference
+
+HERE = Path(__file__).resolve().parent
+OUT = HERE / "results"
+
+# methods and the largest resolution each is run at (the slow ones stop early)
+LIMITS = {"compute": 512, "scatter": 256, "gather": 128, "reference": 512}
+
+
+def datasets():
+    out = {}
+    try:
+        out["foot"] = vdtf.datasets.load_shared("foot")
+    except FileNotFoundError as exc:
+        print(f"note: foot preview not found ({exc}); running on the tooth only")
+    out["tooth"] = vdtf.datasets.tooth()
+    return out
+
+
+def transfer_function(name):
+    if name == "foot":  # skin / flesh / bone (paper Fig. 1a)
+        return vdtf.GaussianMixture([0.18, 0.35, 0.75], [0.04, 0.05, 0.08], [0.08, 0.2, 0.9])
+    return vdtf.GaussianMixture([0.33, 0.55, 0.8], [0.05, 0.05, 0.06], [0.1, 0.3, 0.9])
+
+
+def timed(fn, repeats):
+    fn()  # warm-up: compile, upload
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
+def l1(p, q):
+    return float(np.abs(p - q).sum())
+
+
+PYVISTA_SCRIPT = r"""
+import json, statistics, sys, time
+import numpy as np
+import pyvista as pv
+import vdtf
+args = json.loads(sys.argv[1])
+vol = vdtf.datasets.load_shared("foot") if args["dataset"] == "foot" else vdtf.datasets.tooth()
+tf = vdtf.TransferFunction.from_json(args["tf"])
+cam = vdtf.Camera.orbit(30, 20, size=(args["r"], args["r"])).resolve(vol)
+plan = vdtf.sampling.plan_slices(vol, cam, args["slices"])
+pl = pv.Plotter(off_screen=True, window_size=(args["r"], args["r"]))
+actor = pl.add_volume(vol.to_pyvista(), opacity=tf.opacity(256), mapper="gpu", cmap="viridis",
+                      clim=vol.value_range, shade=False, show_scalar_bar=False)
+actor.mapper.SetAutoAdjustSampleDistances(False)
+actor.mapper.SetSampleDistance(float(plan.ds))
+pl.camera.position = tuple(cam.eye)
+pl.camera.focal_point = tuple(cam.target)
+pl.camera.up = tuple(cam.up)
+pl.camera.view_angle = cam.fov
+pl.render()
+times = []
+for _ in range(args["repeats"]):
+    t = time.perf_counter()
+    pl.render()
+    times.append(time.perf_counter() - t)
+print(json.dumps({"seconds": statistics.median(times),
+                  "renderer": pl.render_window.ReportCapabilities().splitlines()[1:3]}))
+"""
+
+
+def pyvista_time(dataset, tf, r, slices, repeats):
+    """Median render time of pyvista's GPU volume mapper at the same window and sample step.
+
+    Runs in a separate process so that VTK's OpenGL context and vdtf's stay apart.
+    """
+    import json
+    import subprocess
+
+    arg = json.dumps(dict(dataset=dataset, tf=tf.to_json(), r=r, slices=slices,
+                          repeats=repeats))
+    out = subprocess.run([sys.executable, "-c", PYVISTA_SCRIPT, arg], capture_output=True,
+                         text=True, timeout=600)
+    if out.returncode != 0:
+        raise RuntimeError(out.stderr.strip().splitlines()[-1] if out.stderr else "failed")
+    return json.loads(out.stdout.strip().splitlines()[-1])["seconds"]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[64, 128, 256, 512])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--bins", type=int, default=256)
+    ap.add_argument("--converged", type=int, default=None,
+                    help="resolution of the converged histogram (default 2 x the largest size)")
+    ap.add_argument("--no-pyvista", action="store_true")
+    ap.add_argument("--output", type=Path, default=OUT)
+    args = ap.parse_args(argv)
+    args.output.mkdir(parents=True, exist_ok=True)
+    rows, ratios = [], []
+    with vdtf.Renderer() as rnd:
+        print(f"renderer: {rnd.renderer_string}")
+        for name, vol in datasets().items():
+            tf = transfer_function(name)
+            conv_r = args.converged or 2 * max(args.sizes)
+            cam_conv = vdtf.Camera.orbit(30, 20, size=(min(conv_r, 1024),) * 2)
+            conv = rnd.visibility_histogram(vol, tf, cam_conv, bins=args.bins, slices=conv_r)
+            conv_n = conv.normalized()
+            # the converged GPU histogram against the float64 reference at equal settings
+            chk_cam = vdtf.Camera.orbit(30, 20, size=(128, 128))
+            chk_g = rnd.visibility_histogram(vol, tf, chk_cam, bins=args.bins, slices=256)
+            chk_r = reference.visibility_histogram(vol, tf, chk_cam, bins=args.bins, slices=256)
+            chk = l1(chk_g.values, chk_r.values) / chk_r.total
+            print(f"\n{name}: {vol!r}\nconverged: compute at {cam_conv.size[0]}² x {conv_r} "
+                  f"slices; GPU vs float64 reference at 128² x 256: relative L1 {chk:.2e}")
+            print(f"{'r':>5} {'method':>10} {'time [s]':>10} {'error':>10}")
+            for r in args.sizes:
+                cam = vdtf.Camera.orbit(30, 20, size=(r, r))
+                kw = dict(bins=args.bins, slices=r)
+                reps = args.repeats if r <= 256 else 1
+                for method, limit in LIMITS.items():
+                    if r > limit:
+                        continue
+                    if method == "reference":
+                        t, vh = timed(lambda: reference.visibility_histogram(vol, tf, cam, **kw),
+                                      1 if r >= 256 else reps)
+                    else:
+                        t, vh = timed(lambda: rnd.visibility_histogram(vol, tf, cam,
+                                                                      method=method, **kw), reps)
+                    err = l1(vh.normalized(), conv_n)
+                    rows.append(dict(dataset=name, r=r, method=method, seconds=t, error=err))
+                    print(f"{r:>5} {method:>10} {t:>10.4f} {err:>10.2e}")
+                t_bare, _ = timed(lambda: rnd.transmittance(vol, tf, cam, **kw), reps)
+                t_comp = next(x["seconds"] for x in rows if x["dataset"] == name and
+                              x["r"] == r and x["method"] == "compute")
+                t_ref = next((x["seconds"] for x in rows if x["dataset"] == name and
+                              x["r"] == r and x["method"] == "reference"), float("nan"))
+                t_render, _ = timed(lambda: rnd.render(vol, tf, cam, **kw), reps)
+                t_pv = float("nan")
+                if not args.no_pyvista:
+                    try:
+                        t_pv = pyvista_time(name, tf, r, r, max(reps, 3))
+                    except Exception as exc:  # pyvista without a working GPU mapper
+                        print(f"note: pyvista timing failed: {exc}")
+                ratios.append(dict(dataset=name, r=r, bare=t_bare, compute=t_comp,
+                                   reference=t_ref, render=t_render, pyvista=t_pv,
+                                   compute_over_bare=t_comp / t_bare,
+                                   reference_over_compute=t_ref / t_comp,
+                                   render_over_pyvista=t_render / t_pv))
+    with open(args.output / "vh_error_vs_time.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    with open(args.output / "vh_error_vs_time_ratios.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(ratios[0]))
+        w.writeheader()
+        w.writerows(ratios)
+    print("\nratios measured in this run (targets on llvmpipe: compute/bare <= 1.3, "
+          "reference/compute >= 20 at 256, render/pyvista <= 1)")
+    print(f"{'data':>6} {'r':>5} {'compute/bare':>13} {'ref/compute':>12} {'render/pyvista':>15}")
+    for x in ratios:
+        print(f"{x['dataset']:>6} {x['r']:>5} {x['compute_over_bare']:>13.2f} "
+              f"{x['reference_over_compute']:>12.1f} {x['render_over_pyvista']:>15.2f}")
+    plot(rows, args.output / "vh_error_vs_time.png")
+    return 0
+
+
+def plot(rows, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = sorted({x["dataset"] for x in rows})
+    fig, axes = plt.subplots(1, len(names), figsize=(5 * len(names), 4), squeeze=False)
+    for ax, name in zip(axes[0], names):
+        for method in LIMITS:
+            pts = [(x["seconds"], max(x["error"], 1e-8), x["r"]) for x in rows
+                   if x["dataset"] == name and x["method"] == method]
+            if not pts:
+                continue
+            t, e, r = zip(*pts)
+            ax.loglog(t, e, "o-", label=method)
+            for ti, ei, ri in pts:
+                ax.annotate(str(ri), (ti, ei), fontsize=7, xytext=(3, 3),
+                            textcoords="offset points")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("L1 error of the normalized VH")
+        ax.set_title(name)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
