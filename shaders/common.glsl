@@ -6,6 +6,7 @@
 //   DATA_KIND      0 float data (sampler3D R32F), 1 unsigned ints (usampler3D), 2 signed ints
 //   INTERP_LINEAR  1 trilinear interpolation in the shader from texelFetch, 0 nearest
 //   HAS_NONFINITE  replace +-inf voxels by the ends of the value range before interpolating
+//   SHADING        headlight shading of the colour from a gradient texture (image passes only)
 
 #if DATA_KIND == 1
 uniform usampler3D u_volume;
@@ -33,6 +34,7 @@ uniform int u_bins;
 uniform sampler2D u_ext;     // (bins x 1) R32F: extinction per opacity unit, -ln(1 - A[b])
 
 struct Ray {
+    vec3 dir;     // unit direction (world)
     vec3 a;       // voxel coordinates at depth 0
     vec3 g;       // voxel coordinates per unit depth
     float ratio;  // step along the ray / opacity unit = ds / (u cos theta)
@@ -48,10 +50,12 @@ Ray make_ray(vec2 pixel_centre) {
         // d = f + x*right_h + y*up_h has d.f = 1, so it is already the step per unit depth;
         // the ray's length per unit depth is |d| = 1/cos(theta).
         vec3 d = u_fwd + ndc.x * u_right_h + ndc.y * u_up_h;
+        r.dir = normalize(d);
         r.a = u_eye;
         r.g = d * u_inv_spacing;
         r.ratio = u_ds_over_u * length(d);
     } else {
+        r.dir = u_fwd;
         r.a = u_eye + (ndc.x * u_right_h + ndc.y * u_up_h) * u_inv_spacing;
         r.g = u_fwd * u_inv_spacing;
         r.ratio = u_ds_over_u;
@@ -116,9 +120,10 @@ float interpolate(vec3 c) {
 #endif
 }
 
-// Sample of ray r on the plane at depth z: false when outside the box or NaN.
-bool classify(Ray r, float z, out int bin) {
-    vec3 c = r.a + r.g * z;
+// Sample of ray r on the plane at depth z: false when outside the box or NaN; c receives the
+// sample's voxel coordinates.
+bool classify(Ray r, float z, out int bin, out vec3 c) {
+    c = r.a + r.g * z;
     bin = 0;
     if (any(lessThan(c, vec3(0.0))) || any(greaterThan(c, vec3(u_dims - 1)))) return false;
     float v = interpolate(c);
@@ -137,3 +142,37 @@ float optical_depth(int b, float ratio) {
 float alpha_of(float e) {
     return e < 1e-3 ? e * (1.0 - e * (0.5 - e * (1.0 / 6.0))) : 1.0 - exp(-e);
 }
+
+#if SHADING
+uniform sampler3D u_gradient;  // RGB32F: gradient of the normalized values (x, y, z), world units
+const float AMBIENT = 0.3;
+const float DIFFUSE = 0.7;
+
+vec3 fetch_gradient(ivec3 i) {
+    return texelFetch(u_gradient, i, 0).rgb;
+}
+
+// The same weights as interpolate(): trilinear from texelFetch, or the nearest voxel.
+vec3 interpolate_gradient(vec3 c) {
+#if INTERP_LINEAR
+    ivec3 i0 = min(ivec3(floor(c)), u_dims - 2);
+    vec3 f = c - vec3(i0);
+    vec3 c00 = mix(fetch_gradient(i0), fetch_gradient(i0 + ivec3(1, 0, 0)), f.x);
+    vec3 c10 = mix(fetch_gradient(i0 + ivec3(0, 1, 0)), fetch_gradient(i0 + ivec3(1, 1, 0)), f.x);
+    vec3 c01 = mix(fetch_gradient(i0 + ivec3(0, 0, 1)), fetch_gradient(i0 + ivec3(1, 0, 1)), f.x);
+    vec3 c11 = mix(fetch_gradient(i0 + ivec3(0, 1, 1)), fetch_gradient(i0 + ivec3(1, 1, 1)), f.x);
+    return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
+#else
+    return fetch_gradient(min(ivec3(floor(c + 0.5)), u_dims - 1));
+#endif
+}
+
+// Two-sided Lambert with a headlight: AMBIENT + DIFFUSE |n . l|, 1 where the gradient vanishes.
+float shade(Ray r, vec3 c) {
+    vec3 g = interpolate_gradient(c);
+    float n = length(g);
+    if (!(n > 1e-12)) return 1.0;
+    float f = AMBIENT + DIFFUSE * abs(dot(g, r.dir)) / n;
+    return isnan(f) ? 1.0 : f;
+}
+#endif

@@ -107,7 +107,8 @@ void main() {
         ivec2 kr = slice_range(r);
         for (int k = kr.x; k <= kr.y; ++k) {
             int b;
-            if (!classify(r, depth_of_slice(k), b)) continue;
+            vec3 pos;
+            if (!classify(r, depth_of_slice(k), b, pos)) continue;
             float e = optical_depth(b, r.ratio);
             float c = T * alpha_of(e);
 #ifdef ADJOINT
@@ -132,7 +133,11 @@ void main() {
             }
 #endif
 #ifdef COLOR
+#if SHADING
+            rgb += c * shade(r, pos) * texelFetch(u_colors, ivec2(b, 0), 0).rgb;
+#else
             rgb += c * texelFetch(u_colors, ivec2(b, 0), 0).rgb;
+#endif
 #endif
 #ifdef WEIGHTS
             lw += texelFetch(u_weights, ivec2(b, 0), 0).r * c;

@@ -32,12 +32,17 @@ void main() {
     int b = 0;
     if (T > 0.0) {
         Ray r = make_ray(vec2(p) + 0.5);
-        if (classify(r, depth_of_slice(u_slice), b)) {
+        vec3 pos;
+        if (classify(r, depth_of_slice(u_slice), b, pos)) {
             float e = optical_depth(b, r.ratio);
             c = T * alpha_of(e);
             T *= exp(-e);
 #ifdef COLOR
+#if SHADING
+            rgb += c * shade(r, pos) * texelFetch(u_colors, ivec2(b, 0), 0).rgb;
+#else
             rgb += c * texelFetch(u_colors, ivec2(b, 0), 0).rgb;
+#endif
 #endif
         }
     }

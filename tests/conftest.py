@@ -39,8 +39,8 @@ def pytest_sessionstart(session):
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
-        if "renderer" in getattr(item, "fixturenames", ()) or \
-                "gl_context" in getattr(item, "fixturenames", ()):
+        names = getattr(item, "fixturenames", ())
+        if "renderer" in names or "gl_context" in names or "_gl_session_context" in names:
             item.add_marker(pytest.mark.gl)
 
 
@@ -55,7 +55,7 @@ def pytest_runtest_makereport(item, call):
 
 
 @pytest.fixture(scope="session")
-def gl_context():
+def _gl_session_context():
     from vdtf.gl import GLUnavailableError, create_context
 
     try:
@@ -68,9 +68,20 @@ def gl_context():
     ctx.release()
 
 
+@pytest.fixture
+def gl_context(_gl_session_context):
+    """The session's moderngl context, made current for the test, ``ctx.error`` checked."""
+    ctx = _gl_session_context
+    with ctx:
+        assert ctx.error == "GL_NO_ERROR", "a GL error was pending before the test"
+        yield ctx
+        err = ctx.error
+    assert err == "GL_NO_ERROR", f"the test left GL error {err}"
+
+
 @pytest.fixture(scope="session")
-def _session_renderer(gl_context):
-    r = vdtf.Renderer(context=gl_context)
+def _session_renderer(_gl_session_context):
+    r = vdtf.Renderer(context=_gl_session_context)
     yield r
     r.release()
 
@@ -79,9 +90,10 @@ def _session_renderer(gl_context):
 def renderer(_session_renderer):
     """The session's renderer, with ``ctx.error`` checked around the test."""
     ctx = _session_renderer.ctx
-    assert ctx.error == "GL_NO_ERROR", "a GL error was pending before the test"
-    yield _session_renderer
-    err = ctx.error
+    with ctx:
+        assert ctx.error == "GL_NO_ERROR", "a GL error was pending before the test"
+        yield _session_renderer
+        err = ctx.error
     assert err == "GL_NO_ERROR", f"the test left GL error {err}"
 
 

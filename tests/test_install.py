@@ -80,14 +80,18 @@ def test_loader_errors_name_the_file():
 
 
 def test_every_shader_compiles_on_this_driver(gl_context):
+    from vdtf.gl.shaders import compute
+
     for kind in (0, 1, 2):
-        base = dict(DATA_KIND=kind, INTERP_LINEAR=1, HAS_NONFINITE=int(kind == 0))
+        base = dict(DATA_KIND=kind, INTERP_LINEAR=1, HAS_NONFINITE=int(kind == 0), SHADING=0)
         for extra in ({"HISTOGRAM": 1, "SHARED_HIST": 1}, {"COLOR": 1}, {"BARE": 1},
                       {"WEIGHTS": 1, "HISTOGRAM": 1}, {"ADJOINT": 1, "SHARED_GRAD": 1},
                       {"ADJOINT": 1}):
             from vdtf.gl.shaders import compute
             compute(gl_context, "raycast.comp", defines=dict(base, BINS=32, **extra)).release()
-        for extra in ({}, {"COLOR": 1}, {"SAMPLES": 1}):
+        compute(gl_context, "raycast.comp",
+                defines=dict(base, BINS=32, COLOR=1, SHADING=1)).release()
+        for extra in ({}, {"COLOR": 1}, {"SAMPLES": 1}, {"COLOR": 1, "SHADING": 1}):
             program(gl_context, "slice.vert", "slice.frag", defines=dict(base, **extra)).release()
     program(gl_context, "scatter.vert", "scatter.frag").release()
     program(gl_context, "quad.vert", "gather.frag", defines={"TILE": 16}).release()
@@ -100,4 +104,5 @@ def test_compile_error_names_the_file(gl_context):
         from vdtf.gl.shaders import compute
         compute(gl_context, "raycast.comp", defines={"DATA_KIND": 0, "INTERP_LINEAR": 1,
                                                       "HAS_NONFINITE": 0, "HISTOGRAM": 1,
+                                                      "SHADING": 0,
                                                       "SHARED_HIST": 1})  # BINS missing

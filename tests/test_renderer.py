@@ -215,3 +215,28 @@ def test_bad_method_names(renderer):
         renderer.render(vol, TF, cam, method="raytrace")
     with pytest.raises(ValueError, match="bins"):
         renderer.visibility_histogram(vol, TF, cam, bins=1)
+
+
+@pytest.mark.parametrize("method", ["compute", "slices"])
+@pytest.mark.parametrize("interpolation", ["linear", "nearest"])
+def test_shading_matches_reference(renderer, method, interpolation):
+    vol = vdtf.datasets.shells(24, smooth=1.5)
+    cam = vdtf.Camera.orbit(30, 20, projection="perspective", size=(21, 19))
+    kw = dict(slices=32, bins=64, interpolation=interpolation)
+    img = renderer.render(vol, TF, cam, shading=True, method=method, **kw)
+    expected = ref.render(vol, TF, cam, shading=True, **kw)
+    plain = ref.render(vol, TF, cam, **kw)
+    assert np.abs(img - expected).max() < 1e-4
+    # shading darkens the colour (factor in [0.3, 1]) and leaves the opacity alone
+    np.testing.assert_array_equal(expected[..., 3], plain[..., 3])
+    assert expected[..., :3].sum() < 0.95 * plain[..., :3].sum()
+    assert np.all(expected[..., :3] >= 0.3 * plain[..., :3] - 1e-12)
+
+
+def test_no_gradient_texture_without_shading(gl_context):
+    with vdtf.Renderer(context=gl_context) as r:
+        vol = vdtf.datasets.shells(16)
+        r.render(vol, TF, vdtf.Camera.orbit(size=(8, 8)), slices=8)
+        assert r._gradient_tex is None
+        r.render(vol, TF, vdtf.Camera.orbit(size=(8, 8)), slices=8, shading=True)
+        assert r._gradient_tex is not None

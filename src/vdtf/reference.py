@@ -26,8 +26,12 @@ from .sampling import (check_bins, check_interpolation, extinction, opacity_tabl
                        plan_slices, resolve_colormap)
 from .volume import Volume
 
+#: Headlight shading: ambient and diffuse weights (``render(..., shading=True)``).
+AMBIENT = 0.3
+DIFFUSE = 0.7
+
 __all__ = ["render", "visibility_histogram", "visibility_gradient", "VisibilityGradient",
-           "samples", "OPACITY_CLAMP"]
+           "samples", "OPACITY_CLAMP", "gradient_field", "shading_factor"]
 
 #: Largest opacity used in ``∂τ/∂A = r/(1 − A)`` (DESIGN §4): keeps the gradient finite at A = 1.
 OPACITY_CLAMP = 1.0 - 1e-6
@@ -39,34 +43,64 @@ def _check_volume(volume):
     return volume
 
 
-def _interpolate(volume, c, interpolation):
-    """Raw data values (float64) at voxel coordinates ``c`` ``(M, 3)`` ordered (x, y, z)."""
-    data = volume.data
-    nz, ny, nx = data.shape
-    flat = data.reshape(-1)
+def _interpolate(volume, c, interpolation, field=None):
+    """Values at voxel coordinates ``c`` ``(M, 3)`` ordered (x, y, z), float64.
+
+    ``field`` is an array shaped like the data (optionally with a trailing component axis)
+    sampled with the same weights; by default the raw data (with ±inf replaced by the ends of
+    the value range).
+    """
+    data = volume.data if field is None else field
+    nz, ny, nx = data.shape[:3]
+    flat = data.reshape((nz * ny * nx,) + data.shape[3:])
     n = np.array([nx, ny, nz])
+
+    def g(index):
+        v = flat[index].astype(np.float64)
+        return _finite_ends(volume, v) if field is None else v
+
     if interpolation == "nearest":
         i = np.minimum(np.floor(c + 0.5).astype(np.int64), n - 1)
-        v = flat[(i[:, 2] * ny + i[:, 1]) * nx + i[:, 0]].astype(np.float64)
-        return _finite_ends(volume, v)
+        return g((i[:, 2] * ny + i[:, 1]) * nx + i[:, 0])
     i0 = np.minimum(np.floor(c).astype(np.int64), n - 2)
     f = c - i0
     base = (i0[:, 2] * ny + i0[:, 1]) * nx + i0[:, 0]
     sx, sy, sz = 1, nx, nx * ny
-
-    def g(off):
-        return _finite_ends(volume, flat[base + off].astype(np.float64))
-
-    fx, fy, fz = f[:, 0], f[:, 1], f[:, 2]
+    shape = (-1,) + (1,) * (data.ndim - 3)
+    fx, fy, fz = (f[:, k].reshape(shape) for k in range(3))
 
     def mix(a, b, t):
         return a * (1.0 - t) + b * t
 
-    c00 = mix(g(0), g(sx), fx)
-    c10 = mix(g(sy), g(sy + sx), fx)
-    c01 = mix(g(sz), g(sz + sx), fx)
-    c11 = mix(g(sz + sy), g(sz + sy + sx), fx)
+    c00 = mix(g(base), g(base + sx), fx)
+    c10 = mix(g(base + sy), g(base + sy + sx), fx)
+    c01 = mix(g(base + sz), g(base + sz + sx), fx)
+    c11 = mix(g(base + sz + sy), g(base + sz + sy + sx), fx)
     return mix(mix(c00, c10, fy), mix(c01, c11, fy), fz)
+
+
+def gradient_field(volume, dtype=np.float64):
+    """Gradient of the normalized value field at the voxels, ``(nz, ny, nx, 3)`` as (x, y, z).
+
+    Central differences in world units (one-sided at the faces, ``numpy.gradient``). Used only
+    for shading; NaN voxels give NaN gradients nearby (those samples are left unshaded).
+    """
+    v = np.asarray(volume.normalize(volume.data), dtype=dtype)
+    sx, sy, sz = (float(x) for x in volume.spacing)
+    gz, gy, gx = np.gradient(v, sz, sy, sx)
+    return np.stack([gx, gy, gz], axis=-1).astype(dtype, copy=False)
+
+
+def shading_factor(gradient, light):
+    """Headlight shading ``AMBIENT + DIFFUSE·|n·l|`` (two-sided Lambert), 1 where ``|∇v| = 0``.
+
+    ``gradient`` and ``light`` are ``(M, 3)``; ``light`` is the unit direction to the eye.
+    """
+    norm = np.linalg.norm(gradient, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.abs(np.einsum("ij,ij->i", gradient, light)) / norm
+    f = AMBIENT + DIFFUSE * cos
+    return np.where(np.isfinite(f) & (norm > 1e-12), f, 1.0)
 
 
 def _finite_ends(volume, v):
@@ -77,7 +111,7 @@ def _finite_ends(volume, v):
     return v
 
 
-def samples(volume, plan, bins, interpolation="linear"):
+def samples(volume, plan, bins, interpolation="linear", *, geometry=False):
     """Iterate over the samples of ``plan``, slice by slice, front to back.
 
     Yields
@@ -89,6 +123,8 @@ def samples(volume, plan, bins, interpolation="linear"):
         Their bins.
     r : ndarray of float64
         Their step ratio ``Δs/(u·cos θ)`` (the exponent of the opacity correction).
+    c, d : ndarray of float64, only with ``geometry=True``
+        Their voxel coordinates ``(M, 3)`` (x, y, z) and unit ray directions ``(M, 3)``.
     """
     cam = plan.camera
     if plan.empty:
@@ -116,13 +152,13 @@ def samples(volume, plan, bins, interpolation="linear"):
     zlo -= pad
     zhi += pad
     keep = np.flatnonzero(zhi >= zlo)
-    a, g, ratio, zlo, zhi = a[keep], g[keep], ratio[keep], zlo[keep], zhi[keep]
+    a, g, ratio, zlo, zhi, d = a[keep], g[keep], ratio[keep], zlo[keep], zhi[keep], d[keep]
     lo_v, hi_v = volume.value_range
     span = hi_v - lo_v
     for z in plan.depths:
         sel = np.flatnonzero((z >= zlo) & (z <= zhi))
         if sel.size == 0:
-            yield _EMPTY_I, _EMPTY_I, _EMPTY_F
+            yield (_EMPTY_I, _EMPTY_I, _EMPTY_F) + ((_EMPTY_C, _EMPTY_C) if geometry else ())
             continue
         c = a[sel] + g[sel] * z
         inside = np.all((c >= 0.0) & (c <= nmax), axis=1)
@@ -133,11 +169,15 @@ def samples(volume, plan, bins, interpolation="linear"):
         sel = sel[ok]
         vn = np.clip((v[ok] - lo_v) / span, 0.0, 1.0)
         b = np.minimum(np.floor(vn * bins).astype(np.int64), bins - 1)
-        yield keep[sel], b, ratio[sel]
+        if geometry:
+            yield keep[sel], b, ratio[sel], c[ok], d[sel]
+        else:
+            yield keep[sel], b, ratio[sel]
 
 
 _EMPTY_I = np.zeros(0, dtype=np.int64)
 _EMPTY_F = np.zeros(0, dtype=np.float64)
+_EMPTY_C = np.zeros((0, 3), dtype=np.float64)
 
 
 def _setup(volume, tf, camera, bins, slices, interpolation, opacity_unit):
@@ -149,7 +189,8 @@ def _setup(volume, tf, camera, bins, slices, interpolation, opacity_unit):
     return bins, plan, a, extinction(a)
 
 
-def _forward(volume, plan, bins, interpolation, ext, colours=None, weights=None):
+def _forward(volume, plan, bins, interpolation, ext, colours=None, weights=None,
+             shading=False):
     """One front-to-back sweep: VH, per-pixel alpha, optional colour and weighted sum."""
     w, h = plan.camera.size
     npix = w * h
@@ -159,7 +200,9 @@ def _forward(volume, plan, bins, interpolation, ext, colours=None, weights=None)
     rgb = np.zeros((npix, 3)) if colours is not None else None
     lw = np.zeros(npix) if weights is not None else None
     count = 0
-    for pix, b, r in samples(volume, plan, bins, interpolation):
+    grad = gradient_field(volume) if shading else None
+    for item in samples(volume, plan, bins, interpolation, geometry=shading):
+        pix, b, r = item[:3]
         if pix.size == 0:
             continue
         count += pix.size
@@ -169,7 +212,12 @@ def _forward(volume, plan, bins, interpolation, ext, colours=None, weights=None)
         alpha[pix] += c
         vh += np.bincount(b, weights=c, minlength=bins)
         if rgb is not None:
-            rgb[pix] += c[:, None] * colours[b]
+            if shading:
+                c_rgb = c * shading_factor(_interpolate(volume, item[3], interpolation, grad),
+                                           -item[4])
+            else:
+                c_rgb = c
+            rgb[pix] += c_rgb[:, None] * colours[b]
         if lw is not None:
             lw[pix] += weights[b] * c
     return vh, alpha, rgb, lw, count
@@ -230,7 +278,7 @@ def visibility_histogram(volume, tf, camera, *, bins=256, slices=256, interpolat
 
 
 def render(volume, tf, camera, *, slices=256, colormap=None, bins=256, interpolation="linear",
-           opacity_unit=None, background=None):
+           opacity_unit=None, background=None, shading=False):
     """Render ``volume`` front to back; float64 ``(H, W, 4)`` premultiplied RGBA.
 
     Row 0 is the top of the image. ``rgb = Σ_k c_k·C[b_k]`` and ``alpha = Σ_k c_k`` with
@@ -246,12 +294,17 @@ def render(volume, tf, camera, *, slices=256, colormap=None, bins=256, interpola
         Colour map name or ``(M, 3)`` array; default: the TF's own ``colormap`` or
         ``"viridis"``.
     background : sequence of 3 floats, optional
+    shading : bool
+        Headlight gradient shading of the colour (never of the opacity, so the VH is
+        unchanged): each sample's colour is scaled by :func:`shading_factor` of the
+        interpolated :func:`gradient_field`.
     """
     from .transfer import colormap_table
 
     bins, plan, _, ext = _setup(volume, tf, camera, bins, slices, interpolation, opacity_unit)
     colours = colormap_table(resolve_colormap(colormap, tf), bins)
-    _, alpha, rgb, _, _ = _forward(volume, plan, bins, interpolation, ext, colours=colours)
+    _, alpha, rgb, _, _ = _forward(volume, plan, bins, interpolation, ext, colours=colours,
+                                   shading=bool(shading))
     w, h = plan.camera.size
     img = np.concatenate([rgb, alpha[:, None]], axis=1).reshape(h, w, 4)
     if background is not None:

@@ -105,6 +105,8 @@ class Renderer:
         self._volume_key = None
         self._volume_tex = None
         self._volume_kind = None
+        self._gradient_tex = None
+        self._gradient_key = None
         self._tables = {}
         self._buffers = {}
         self._targets = {}
@@ -131,7 +133,7 @@ class Renderer:
             self.ctx.__enter__()
         except Exception:  # pragma: no cover - context already gone
             pass
-        objs = [self._volume_tex, self._poly_vbo]
+        objs = [self._volume_tex, self._gradient_tex, self._poly_vbo]
         objs += list(self._poly_vao.values())
         objs += list(self._tables.values()) + list(self._buffers.values())
         for t in self._targets.values():
@@ -149,6 +151,7 @@ class Renderer:
         self._targets.clear()
         self._poly_vao.clear()
         self._volume_tex = None
+        self._gradient_tex = None
         try:
             self.ctx.__exit__(None, None, None)
         except Exception:  # pragma: no cover
@@ -219,6 +222,25 @@ class Renderer:
         self._volume_key = key
         self._volume_ref = weakref.ref(volume)
 
+    def _gradient_texture(self, volume):
+        """The gradient of the normalized values as an RGB32F 3-D texture (shading only);
+        made on the first shaded render of a volume and kept with its volume texture."""
+        if self._gradient_tex is not None and self._gradient_key == self._volume_key:
+            return self._gradient_tex
+        from ..reference import gradient_field
+
+        if self._gradient_tex is not None:
+            self._gradient_tex.release()
+            self._gradient_tex = None
+        g = gradient_field(volume, dtype=np.float32)
+        nz, ny, nx = volume.shape
+        tex = self.ctx.texture3d((nx, ny, nz), 3, data=np.ascontiguousarray(g).tobytes(),
+                                 dtype="f4", alignment=1)
+        tex.filter = (_NEAREST, _NEAREST)
+        self._gradient_tex = tex
+        self._gradient_key = self._volume_key
+        return tex
+
     def _table(self, name, values, components=1):
         values = np.ascontiguousarray(values, dtype=np.float32)
         n = values.shape[0]
@@ -254,7 +276,8 @@ class Renderer:
         ext = extinction(a)
         self._upload_volume(volume)
         defines = dict(DATA_KIND=self._volume_kind, INTERP_LINEAR=int(interpolation == "linear"),
-                       HAS_NONFINITE=int(bool(volume.has_nonfinite) and self._volume_kind == 0))
+                       HAS_NONFINITE=int(bool(volume.has_nonfinite) and self._volume_kind == 0),
+                       SHADING=0)
         return bins, plan, a, ext, defines
 
     def _set_uniforms(self, prog, volume, plan, bins, ext):
@@ -293,6 +316,7 @@ class Renderer:
         self._bind(prog, "u_volume", 0)
         self._table("ext", np.minimum(ext, 3.0e38)).use(1)
         self._bind(prog, "u_ext", 1)
+        self._bind(prog, "u_gradient", 7)
 
     @staticmethod
     def _bind(prog, name, unit):
@@ -677,13 +701,16 @@ class Renderer:
 
     @_current
     def render(self, volume, tf, camera, *, slices=256, colormap=None, bins=256,
-               interpolation="linear", opacity_unit=None, background=None, method="auto"):
+               interpolation="linear", opacity_unit=None, background=None, shading=False,
+               method="auto"):
         """Render ``volume``; float32 ``(H, W, 4)`` premultiplied RGBA, row 0 at the top.
 
         Same keywords and result as :func:`vdtf.reference.render`. ``method="slices"`` draws
         one polygon per view-aligned slice with the accumulation ping-ponged between two
         textures; ``"compute"`` walks the same planes per pixel in one pass; ``"auto"`` picks the
-        faster here (``"compute"``).
+        faster here (``"compute"``). ``shading=True`` scales each sample's colour by the
+        headlight factor of :func:`vdtf.reference.shading_factor`; only then is a gradient
+        texture made (once per volume).
         """
         from ..transfer import colormap_table
 
@@ -693,6 +720,9 @@ class Renderer:
                                                     interpolation, opacity_unit)
         colours = colormap_table(resolve_colormap(colormap, tf), bins)
         w, h = plan.camera.size
+        if shading:
+            defines["SHADING"] = 1
+            self._gradient_texture(volume).use(7)
         if method in ("auto", "compute"):
             img = self._compute(volume, plan, bins, ext, defines, color=colours)["image"]
         else:
