@@ -128,8 +128,9 @@ bool classify(Ray r, float z, out int bin, out vec3 c) {
     if (any(lessThan(c, vec3(0.0))) || any(greaterThan(c, vec3(u_dims - 1)))) return false;
     float v = interpolate(c);
     if (isnan(v)) return false;
-    float vn = clamp((v - u_range.x) / u_span, 0.0, 1.0);
-    bin = min(int(floor(vn * float(u_bins))), u_bins - 1);
+    // (v - lo) * N / (hi - lo), multiplied first as in the reference: exact on bin edges
+    float x = clamp((v - u_range.x) * float(u_bins) / u_span, 0.0, float(u_bins));
+    bin = min(int(floor(x)), u_bins - 1);
     return true;
 }
 

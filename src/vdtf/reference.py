@@ -167,8 +167,11 @@ def samples(volume, plan, bins, interpolation="linear", *, geometry=False):
         v = _interpolate(volume, c, interpolation)
         ok = ~np.isnan(v)
         sel = sel[ok]
-        vn = np.clip((v[ok] - lo_v) / span, 0.0, 1.0)
-        b = np.minimum(np.floor(vn * bins).astype(np.int64), bins - 1)
+        # (v − lo)·N/(hi − lo), multiplied first: a value on a bin edge (integer data) stays
+        # exactly on it, so it lands in the upper bin as the convention says
+        with np.errstate(over="ignore", invalid="ignore"):
+            x = np.clip((v[ok] - lo_v) * bins / span, 0.0, bins)
+        b = np.minimum(np.floor(x).astype(np.int64), bins - 1)
         if geometry:
             yield keep[sel], b, ratio[sel], c[ok], d[sel]
         else:
