@@ -127,10 +127,11 @@ def composite(image, background=DEFAULT_BACKGROUND):
     return np.clip(rgb, 0.0, 1.0)
 
 
-def png_bytes(image, background=DEFAULT_BACKGROUND):
+def png_bytes(image, background=DEFAULT_BACKGROUND, *, compress_level=6):
     """The PNG file contents of an image composited over ``background`` (see :func:`save_png`).
 
     With ``background=None`` the PNG keeps the alpha channel (colour un-premultiplied).
+    ``compress_level`` (0–9) trades size for speed (1 is what the editor uses).
 
     Examples
     --------
@@ -138,10 +139,16 @@ def png_bytes(image, background=DEFAULT_BACKGROUND):
     >>> png_bytes(np.zeros((2, 2, 4)))[:4]
     b'\\x89PNG'
     """
-    from matplotlib.image import imsave
+    return _encode_png(_to_uint8(image, background), compress_level)
+
+
+def _encode_png(rgb_or_rgba_uint8, compress_level=6):
+    """PNG bytes of an ``(H, W, 3|4)`` uint8 array (Pillow, which matplotlib depends on)."""
+    from PIL import Image as _PILImage
 
     buf = io.BytesIO()
-    imsave(buf, _to_uint8(image, background), format="png")
+    _PILImage.fromarray(np.ascontiguousarray(rgb_or_rgba_uint8)).save(
+        buf, format="png", compress_level=int(compress_level))
     return buf.getvalue()
 
 
@@ -279,10 +286,10 @@ class Image(np.ndarray):
         return composite(self.view(np.ndarray), self.background if background is None
                          else background)
 
-    def to_png(self, background=None) -> bytes:
+    def to_png(self, background=None, *, compress_level=6) -> bytes:
         """PNG file contents over ``background`` (default: this image's background)."""
         return png_bytes(self.view(np.ndarray), self.background if background is None
-                         else background)
+                         else background, compress_level=compress_level)
 
     def save(self, path, background=None):
         """Write a PNG (see :func:`save_png`); returns the path."""
@@ -375,9 +382,10 @@ def plot_histogram(vh, ax=None, tf=None, data_histogram=True, *, target=None, vo
         an optimized TF with the one it started from.
     volume : Volume, optional
         Volume for the data histogram when ``vh.volume`` is not set.
-    normalized : bool, optional
-        Plot ``vh.normalized()`` (share of the image's opacity per bin, sums to 1; default) or
-        the raw values in pixel units.
+    normalized : bool or "peak", optional
+        Plot ``vh.normalized()`` (share of the image's opacity per bin, sums to 1; default),
+        the raw values in pixel units (``False``), or the VH divided by its largest bin
+        (``"peak"``: the visibility axis is then fixed to ``[0, 1.08]``, as the editor draws it).
     color, tf_color, target_color, data_color : colour, optional
         Colours of the VH, the TF line, the target line and the data histogram.
     label, tf_label, target_label : str, optional
@@ -430,12 +438,19 @@ def plot_histogram(vh, ax=None, tf=None, data_histogram=True, *, target=None, vo
     if isinstance(tf_samples, bool) or not isinstance(tf_samples, numbers.Integral) \
             or tf_samples < 2:
         raise ValueError(f"tf_samples must be an integer >= 2, got {tf_samples!r}")
+    if normalized not in (True, False, "peak"):
+        raise ValueError(f"normalized must be True, False or 'peak', got {normalized!r}")
     ax = _new_axes(ax, figsize)
     tf = tf if tf is not None else getattr(vh, "tf", None)
-    vis = vh.normalized() if normalized else vh.values
+    if normalized == "peak":
+        peak = float(vh.values.max())
+        vis = vh.values / peak if peak > 0 else np.zeros_like(vh.values)
+        top = 1.08
+    else:
+        vis = vh.normalized() if normalized else vh.values
+        top = float(vis.max()) if vis.size and vis.max() > 0 else 1.0
+        top *= 1.08
     edges = vh.edges
-    top = float(vis.max()) if vis.size and vis.max() > 0 else 1.0
-    top *= 1.08
 
     handles = []
     data = _data_counts(vh, data_histogram, volume)
@@ -447,11 +462,12 @@ def plot_histogram(vh, ax=None, tf=None, data_histogram=True, *, target=None, vo
                                  linewidth=0, label="data histogram (log)", zorder=1))
     handles.append(ax.stairs(vis, edges, fill=True, color=color, alpha=0.55, linewidth=0,
                              label=label, zorder=2))
-    ax.stairs(vis, edges, color=color, linewidth=1.0, zorder=3)
+    ax.stairs(vis, edges, color=color, linewidth=1.0, zorder=3, label="_visibility_edge")
     ax.set_xlim(edges[0], edges[-1])
     ax.set_ylim(0.0, top)
-    ax.set_ylabel("visibility (share of image)" if normalized else "visibility (pixels)",
-                  color=color)
+    ylabel = {True: "visibility (share of image)", False: "visibility (pixels)",
+              "peak": "visibility (relative)"}[normalized]
+    ax.set_ylabel(ylabel, color=color)
     ax.tick_params(axis="y", colors=color)
     if xlabel is None:
         vol = volume if volume is not None else getattr(vh, "volume", None)

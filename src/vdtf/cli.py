@@ -1,0 +1,803 @@
+"""The ``vdtf`` command line: render, measure visibility, optimize transfer functions, demo, bench.
+
+Run ``vdtf --help`` or ``vdtf COMMAND --help``. The same program runs as ``python -m vdtf``.
+:func:`main` is the entry point (``main(argv) -> exit status``), so the commands can also be
+called from Python and tested without a subprocess.
+
+Exit status: 0 on success, 2 for bad input (a wrong option, a missing or unreadable file, an
+invalid transfer function), 1 when something else fails (for example ``--renderer gpu`` without
+OpenGL). Errors are printed as one line, ``vdtf: error: ...``, never as a traceback (set the
+environment variable ``VDTF_DEBUG=1`` to see one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main", "default_tf", "load_volume", "build_parser", "DEMO_TF"]
+
+#: Built-in volume names accepted in place of a file.
+BUILTIN = ("tooth", "neghip")
+
+#: The transfer function ``vdtf demo`` starts from on the tooth (normalized axis): three bells
+#: at the boundary shell between air and dentin (0.45, data value ≈ 115), the dentin (0.63,
+#: ≈ 160) and the enamel (0.9, ≈ 230), with peak opacities rising inwards-out 0.3, 0.6, 0.9.
+DEMO_TF = {"means": [0.45, 0.63, 0.9], "sigmas": [0.03, 0.03, 0.03],
+           "amplitudes": [0.3, 0.6, 0.9]}
+
+#: The default for other volumes: three bells at 30 %, 60 % and 90 % of the value range, each
+#: of width 0.04, peak opacities 0.1, 0.3 and 0.8 (a ramp, as the paper's Fig. 9 starts from).
+GENERIC_TF = {"means": [0.3, 0.6, 0.9], "sigmas": [0.04, 0.04, 0.04],
+              "amplitudes": [0.1, 0.3, 0.8]}
+
+EPILOG = """\
+examples:
+  vdtf demo --output demo/                  the whole pipeline on the built-in tooth
+  vdtf render tooth --output tooth.png      render with the default transfer function
+  vdtf histogram tooth --tf tf.json --output vh.csv --plot vh.png
+  vdtf optimize foot.nrrd --tf tf.json --output tf_opt.json --image after.png
+  vdtf render scan.raw --shape 161,94,103 --dtype uint8 --output scan.png
+  vdtf bench --size 128 --slices 128
+
+VOLUME is a file vdtf.read understands (.vti .vtk .nrrd .mhd .mha .nii .npy .npz, or .raw with
+--shape and --dtype) or a built-in name: tooth, neghip. A transfer function file (--tf) is the
+JSON written by TransferFunction.save, e.g.
+  {"type": "GaussianMixture", "means": [0.3, 0.6], "sigmas": [0.04, 0.04],
+   "amplitudes": [0.2, 0.8]}
+on the normalized value axis [0, 1] (0 = the volume's smallest value, 1 = its largest).
+Without --tf a default is used (see 'vdtf render --help').
+"""
+
+
+class _Error(Exception):
+    """A user-facing error: message and exit status."""
+
+    def __init__(self, message, status=2):
+        super().__init__(message)
+        self.status = status
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``vdtf: error: ...``."""
+
+    def error(self, message):
+        raise _Error(f"{message} (see '{self.prog} --help')", 2)
+
+
+def _formatter(prog):
+    return argparse.RawDescriptionHelpFormatter(prog, max_help_position=30, width=96)
+
+
+# ----------------------------------------------------------------------------- small parsers
+def _floats(text, n, name):
+    try:
+        vals = [float(v) for v in str(text).replace(" ", "").split(",") if v != ""]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{name} must be {n} comma-separated numbers, got "
+                                         f"{text!r}") from None
+    if len(vals) != n or not all(np.isfinite(vals)):
+        raise argparse.ArgumentTypeError(f"{name} must be {n} comma-separated finite numbers, "
+                                         f"got {text!r}")
+    return tuple(vals)
+
+
+def _weights(text):
+    vals = _floats(text, 3, "--weights")
+    if min(vals) < 0 or max(vals) == 0:
+        raise argparse.ArgumentTypeError(f"--weights must be 3 numbers >= 0, not all 0 "
+                                         f"(β1,β2,β3), got {text!r}")
+    return vals
+
+
+def _size(text):
+    parts = str(text).lower().replace("x", ",").split(",")
+    try:
+        vals = [int(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--size must be N or WxH in pixels (e.g. 256 or "
+                                         f"320x240), got {text!r}") from None
+    if len(vals) == 1:
+        vals = vals * 2
+    if len(vals) != 2 or min(vals) < 1:
+        raise argparse.ArgumentTypeError(f"--size must be N or WxH with positive integers, got "
+                                         f"{text!r}")
+    return tuple(vals)
+
+
+def _positive_int(name):
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a positive integer, got "
+                                             f"{text!r}") from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be a positive integer, got {text!r}")
+        return v
+    return parse
+
+
+def _shape(text):
+    try:
+        vals = tuple(int(v) for v in str(text).split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--shape must be NZ,NY,NX (3 integers), got "
+                                         f"{text!r}") from None
+    if len(vals) != 3:
+        raise argparse.ArgumentTypeError(f"--shape must be NZ,NY,NX (3 integers), got {text!r}")
+    return vals
+
+
+# ----------------------------------------------------------------------------- inputs
+def default_tf(volume=None):
+    """The transfer function used when none is given (documented in ``vdtf render --help``).
+
+    Parameters
+    ----------
+    volume : Volume, optional
+        For the built-in tooth (``volume.name == "tooth"``) the result is :data:`DEMO_TF`;
+        otherwise :data:`GENERIC_TF`.
+
+    Returns
+    -------
+    GaussianMixture
+
+    Examples
+    --------
+    >>> default_tf().means.tolist()
+    [0.3, 0.6, 0.9]
+    """
+    from .transfer import GaussianMixture
+
+    spec = DEMO_TF if getattr(volume, "name", None) == "tooth" else GENERIC_TF
+    return GaussianMixture(spec["means"], spec["sigmas"], spec["amplitudes"])
+
+
+def load_volume(spec, *, shape=None, dtype=None, spacing=None, value_range=None, scalars=None):
+    """A :class:`~vdtf.Volume` from a file path or a built-in name (``"tooth"``, ``"neghip"``).
+
+    A path that exists wins over a built-in name. Other keywords go to :func:`vdtf.read`.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``spec`` is neither a file nor a built-in name.
+    """
+    from . import datasets
+    from .io import read
+
+    path = Path(spec)
+    if path.exists():
+        kw = {k: v for k, v in dict(shape=shape, dtype=dtype, spacing=spacing,
+                                    value_range=value_range, scalars=scalars).items()
+              if v is not None}
+        return read(path, **kw)
+    if spec in BUILTIN:
+        vol = getattr(datasets, spec)()
+        if spacing is not None:
+            vol.spacing = spacing
+        if value_range is not None:
+            vol.value_range = value_range
+        return vol
+    raise FileNotFoundError(f"VOLUME {spec!r} is neither an existing file nor a built-in name "
+                            f"({', '.join(BUILTIN)})")
+
+
+def _load_tf(path, volume):
+    from .transfer import TransferFunction
+
+    if path is None:
+        return default_tf(volume)
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"--tf file {str(p)!r} does not exist")
+    try:
+        return TransferFunction.load(p)
+    except (ValueError, TypeError, KeyError) as exc:
+        raise _Error(f"--tf {str(p)!r} is not a valid transfer function: {exc}") from None
+
+
+def _check_output(path, suffixes, option="--output"):
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        raise _Error(f"{option} {str(p)!r} must end in {' or '.join(suffixes)}")
+    if p.parent and not p.parent.exists():
+        raise _Error(f"the folder of {option} {str(p)!r} does not exist")
+    return p
+
+
+# ----------------------------------------------------------------------------- backend
+class _Backend:
+    """The renderer chosen by --renderer: a GPU Renderer or the numpy reference."""
+
+    def __init__(self, choice, quiet=False):
+        from .widgets import open_renderer
+
+        self.choice = choice
+        self.renderer, self._owned, self.description = open_renderer(choice)
+        if self.renderer is None and choice == "auto" and not quiet:
+            print("vdtf: note: OpenGL is not available here, using the numpy reference renderer "
+                  "(slower; use --size/--slices to shrink the work)", file=sys.stderr)
+
+    def render(self, volume, tf, camera, **kw):
+        from .widgets import _render
+
+        return _render(self.renderer, volume, tf, camera, **kw)
+
+    def histogram(self, volume, tf, camera, method="auto", **kw):
+        from .widgets import _histogram
+
+        if self.renderer is not None:
+            kw["method"] = method
+        elif method not in ("auto", "reference"):
+            raise _Error(f"--method {method!r} needs the GPU renderer; the reference has only "
+                         "'reference'")
+        return _histogram(self.renderer, volume, tf, camera, **kw)
+
+    def close(self):
+        if self._owned and self.renderer is not None:
+            self.renderer.release()
+        self.renderer = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _camera(args):
+    from .camera import Camera
+
+    return Camera.orbit(args.azimuth, args.elevation, projection=args.projection, fov=args.fov,
+                        size=args.size)
+
+
+def _volume(args):
+    return load_volume(args.volume, shape=args.shape, dtype=args.dtype, spacing=args.spacing,
+                       value_range=args.value_range, scalars=args.scalars)
+
+
+def _say(args, *lines):
+    if not args.quiet:
+        for line in lines:
+            print(line)
+
+
+def _bar(args, total, desc):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, disable=args.quiet or not sys.stderr.isatty(),
+                leave=False, file=sys.stderr, dynamic_ncols=True)
+
+
+# ----------------------------------------------------------------------------- summaries
+def _shares(vh, tf):
+    """Visible share of each Gaussian's interval μ ± 2σ (data units), for summaries."""
+    from .transfer import GaussianMixture
+
+    if not isinstance(tf, GaussianMixture):
+        return []
+    lo, hi = vh.value_range
+    out = []
+    for m, s in zip(tf.means, tf.sigmas):
+        a, b = lo + (hi - lo) * (m - 2 * s), lo + (hi - lo) * (m + 2 * s)
+        out.append((float(lo + (hi - lo) * m), vh.interval(a, b)))
+    return out
+
+
+def _share_text(vh, tf):
+    parts = [f"{v:.4g}: {s:.1%}" for v, s in _shares(vh, tf)]
+    return ", ".join(parts) if parts else "-"
+
+
+def _save_vh_plot(path, image, vh, tf, target=None, title=None):
+    from . import plot
+
+    fig = plot.figure(figsize=(8.5, 3.4), dpi=100)
+    plot.plot_image_and_histogram(image, vh, tf, fig=fig, target=target, title=title)
+    fig.savefig(path)
+
+
+# ----------------------------------------------------------------------------- commands
+def _cmd_render(args):
+    from . import plot
+
+    out = _check_output(args.output, (".png",))
+    vol = _volume(args)
+    tf = _load_tf(args.tf, vol)
+    cam = _camera(args)
+    with _Backend(args.renderer, args.quiet) as be:
+        t0 = time.perf_counter()
+        img = be.render(vol, tf, cam, slices=args.slices, bins=args.bins,
+                        colormap=args.colormap)
+        dt = time.perf_counter() - t0
+    plot.save_png(img, out, background=args.background)
+    _say(args, f"wrote {out} ({cam.size[0]}x{cam.size[1]}, {args.slices} slices, "
+               f"{be.description}, {dt:.2f} s)")
+    return 0
+
+
+def _cmd_histogram(args):
+    from . import plot
+
+    out = _check_output(args.output, (".csv", ".json"))
+    plot_path = _check_output(args.plot, (".png",), "--plot") if args.plot else None
+    vol = _volume(args)
+    tf = _load_tf(args.tf, vol)
+    cam = _camera(args)
+    with _Backend(args.renderer, args.quiet) as be:
+        t0 = time.perf_counter()
+        vh = be.histogram(vol, tf, cam, method=args.method, bins=args.bins, slices=args.slices)
+        dt = time.perf_counter() - t0
+        img = be.render(vol, tf, cam, slices=args.slices, bins=args.bins,
+                        colormap=args.colormap) if plot_path else None
+    if out.suffix.lower() == ".csv":
+        vh.to_csv(out)
+    else:
+        out.write_text(json.dumps(vh.to_dict(), indent=1))
+    lines = [f"wrote {out} ({vh.bins} bins, method {vh.method}, {be.description}, {dt:.2f} s)",
+             f"visible: {vh.total:.6g} pixels of {cam.size[0] * cam.size[1]} "
+             f"({vh.total / (cam.size[0] * cam.size[1]):.1%} of the image)",
+             f"share of the visibility per Gaussian (value: share): {_share_text(vh, tf)}"]
+    if plot_path:
+        _save_vh_plot(plot_path, plot.Image(img), vh, tf, title=vol.name)
+        lines.append(f"wrote {plot_path}")
+    _say(args, *lines)
+    return 0
+
+
+def _fit_bounds(tf, fit):
+    """Hard bounds that keep everything but the amplitudes fixed (``--fit amplitudes``)."""
+    from .transfer import GaussianMixture
+
+    if fit == "all":
+        return None
+    if not isinstance(tf, GaussianMixture):
+        raise _Error("--fit amplitudes needs a GaussianMixture transfer function")
+    p = tf.params
+    lo, hi = p.copy(), p.copy()
+    lo[2::3], hi[2::3] = 0.0, 1.0
+    return lo, hi
+
+
+def _run_optimize(args, be, vol, tf, cam, desc):
+    from .widgets import _optimizer
+
+    optimize, _ = _optimizer()
+
+    method = args.method
+    if method is None:
+        method = "L-BFGS-B" if args.fit == "amplitudes" else "cg"
+    if args.fit == "amplitudes" and method.lower() in ("cg", "sd"):
+        raise _Error("--fit amplitudes fixes means and widths with hard bounds, which 'cg' and "
+                     "'sd' do not take; use --method L-BFGS-B (the default with --fit amplitudes)")
+    bar = _bar(args, args.maxiter, desc)
+
+    def callback(res):
+        bar.update(1)
+        bar.set_postfix(E=f"{res.fun:.5g}")
+
+    t0 = time.perf_counter()
+    try:
+        res = optimize(vol, tf, cam, renderer=be.renderer, weights=args.weights, method=method,
+                       gradient=args.gradient, bounds=_fit_bounds(tf, args.fit),
+                       callback=callback, options={"maxiter": args.maxiter},
+                       bins=args.bins, slices=args.slices)
+    finally:
+        bar.close()
+    return res, time.perf_counter() - t0
+
+
+def _cmd_optimize(args):
+    from . import plot
+
+    out = _check_output(args.output, (".json",))
+    image_path = _check_output(args.image, (".png",), "--image") if args.image else None
+    plot_path = _check_output(args.plot, (".png",), "--plot") if args.plot else None
+    vol = _volume(args)
+    tf = _load_tf(args.tf, vol)
+    cam = _camera(args)
+    with _Backend(args.renderer, args.quiet) as be:
+        vh0 = be.histogram(vol, tf, cam, bins=args.bins, slices=args.slices)
+        res, dt = _run_optimize(args, be, vol, tf, cam, "optimize")
+        img = None
+        if image_path or plot_path:
+            img = be.render(vol, res.tf, cam, slices=args.slices, bins=args.bins,
+                            colormap=args.colormap)
+    res.tf.save(out)
+    e0 = res.history[0]["energy"] if res.history else float("nan")
+    lines = [f"wrote {out}",
+             f"energy E = β1·E_S + β2·E_V + β3·E_C with β = {args.weights}: {e0:.6g} -> "
+             f"{res.fun:.6g} ({res.nit} iterations, {res.method}, {dt:.2f} s; {res.message})",
+             f"share of the visibility per Gaussian before: {_share_text(vh0, tf)}",
+             f"                                     after:  {_share_text(res.histogram, res.tf)}"]
+    if image_path:
+        plot.save_png(img, image_path, background=args.background)
+        lines.append(f"wrote {image_path}")
+    if plot_path:
+        _save_vh_plot(plot_path, plot.Image(img), res.histogram, res.tf, target=tf,
+                      title=f"{vol.name or 'volume'}: optimized")
+        lines.append(f"wrote {plot_path}")
+    _say(args, *lines)
+    return 0
+
+
+def _cmd_demo(args):
+    from . import datasets, plot
+
+    t_start = time.perf_counter()
+    outdir = Path(args.output)
+    if outdir.exists() and not outdir.is_dir():
+        raise _Error(f"--output {str(outdir)!r} exists and is not a folder")
+    outdir.mkdir(parents=True, exist_ok=True)
+    vol = datasets.tooth() if args.volume is None else _volume(args)
+    tf = _load_tf(args.tf, vol)
+    cam = _camera(args)
+    kw = dict(bins=args.bins, slices=args.slices)
+    with _Backend(args.renderer, args.quiet) as be:
+        t0 = time.perf_counter()
+        img0 = plot.Image(be.render(vol, tf, cam, colormap=args.colormap, **kw),
+                          background=args.background)
+        vh0 = be.histogram(vol, tf, cam, **kw)
+        t_first = time.perf_counter() - t0
+        res, t_opt = _run_optimize(args, be, vol, tf, cam, "optimize")
+        img1 = plot.Image(be.render(vol, res.tf, cam, colormap=args.colormap, **kw),
+                          background=args.background)
+        vh1 = res.histogram
+    files = {}
+
+    def name(key, filename):
+        files[key] = str(outdir / filename)
+        return outdir / filename
+
+    img0.save(name("image_before", "before.png"))
+    img1.save(name("image_after", "after.png"))
+    tf.save(name("tf_before", "tf_before.json"))
+    res.tf.save(name("tf_after", "tf_after.json"))
+    vh0.to_csv(name("vh_before", "vh_before.csv"))
+    vh1.to_csv(name("vh_after", "vh_after.csv"))
+    label = vol.name or "volume"
+    _save_vh_plot(name("plot_before", "vh_before.png"), img0, vh0, tf, title=f"{label}: "
+                  "the user's transfer function")
+    _save_vh_plot(name("plot_after", "vh_after.png"), img1, vh1, res.tf, target=tf,
+                  title=f"{label}: optimized for visibility (dashed: the user's opacity)")
+    fig = plot.figure(figsize=(8.0, 3.0))
+    plot.plot_convergence(res, ax=fig.subplots(1, 2), label=res.method)
+    fig.savefig(name("convergence", "convergence.png"))
+    e0 = res.history[0]["energy"] if res.history else float("nan")
+    summary = {
+        "volume": {"name": vol.name, "shape": list(vol.shape), "value_range": list(vol.value_range)},
+        "camera": {"azimuth": args.azimuth, "elevation": args.elevation, "size": list(cam.size),
+                   "projection": args.projection},
+        "renderer": be.description, "bins": args.bins, "slices": args.slices,
+        "weights": list(args.weights), "method": res.method, "fit": args.fit,
+        "energy_before": e0, "energy_after": res.fun, "terms_after": res.terms,
+        "iterations": res.nit, "message": res.message,
+        "shares_before": _shares(vh0, tf), "shares_after": _shares(vh1, res.tf),
+        "seconds": {"first_render_and_vh": t_first, "optimize": t_opt,
+                    "total": time.perf_counter() - t_start},
+        "files": files,
+    }
+    (outdir / "summary.json").write_text(json.dumps(summary, indent=1))
+    _say(args,
+         f"vdtf demo: {label} {vol.shape[::-1]} voxels, {cam.size[0]}x{cam.size[1]} pixels, "
+         f"{args.slices} slices, {args.bins} bins, {be.description}",
+         f"  user's TF:  {tf}",
+         f"  optimized:  {res.tf}",
+         f"  energy {e0:.5g} -> {res.fun:.5g} in {res.nit} iterations ({res.method}, "
+         f"fit {args.fit}, β = {tuple(args.weights)}, {t_opt:.2f} s)",
+         f"  share of the visibility per Gaussian (value: share)",
+         f"    before: {_share_text(vh0, tf)}",
+         f"    after:  {_share_text(vh1, res.tf)}",
+         f"  wrote {len(files) + 1} files to {outdir}/ (before.png, after.png, vh_before.png, "
+         f"vh_after.png, convergence.png, ...) in {time.perf_counter() - t_start:.1f} s")
+    return 0
+
+
+def _cmd_bench(args):
+    from . import reference
+
+    vol = _volume(args) if args.volume else load_volume("tooth")
+    tf = _load_tf(args.tf, vol)
+    cam = _camera(args)
+    kw = dict(bins=args.bins, slices=args.slices)
+    rows = []
+    t0 = time.perf_counter()
+    ref_vh = reference.visibility_histogram(vol, tf, cam, **kw)
+    t_ref_vh = time.perf_counter() - t0
+    samples = ref_vh.info.get("samples", 0)
+    t0 = time.perf_counter()
+    ref_img = reference.render(vol, tf, cam, **kw)
+    t_ref_img = time.perf_counter() - t0
+    rows.append(("render", "reference", t_ref_img, 0.0))
+    rows.append(("histogram", "reference", t_ref_vh, 0.0))
+    if args.renderer == "reference":
+        description = "reference (numpy)"
+    else:
+        from .widgets import open_renderer
+
+        try:
+            r, owned, description = open_renderer("gpu")
+        except Exception as exc:
+            if args.renderer == "gpu":
+                raise
+            r, owned, description = None, False, f"reference only (no GPU: {exc})"
+        if r is not None:
+            try:
+                from .gl.renderer import HISTOGRAM_METHODS, RENDER_METHODS
+            except ImportError:  # pragma: no cover
+                HISTOGRAM_METHODS, RENDER_METHODS = ("auto",), ("auto",)
+            jobs = [("render", m) for m in RENDER_METHODS if m != "auto"]
+            jobs += [("histogram", m) for m in HISTOGRAM_METHODS if m != "auto"]
+            bar = _bar(args, len(jobs), "bench")
+            try:
+                for what, m in jobs:
+                    call = (r.render if what == "render" else r.visibility_histogram)
+                    call(vol, tf, cam, method=m, **kw)           # warm up: upload, compile
+                    times = []
+                    for _ in range(args.repeat):
+                        t0 = time.perf_counter()
+                        out = call(vol, tf, cam, method=m, **kw)
+                        times.append(time.perf_counter() - t0)
+                    if what == "render":
+                        err = float(np.abs(out[..., 3] - ref_img[..., 3]).sum()
+                                    / max(ref_img[..., 3].sum(), 1e-300))
+                    else:
+                        err = float(np.abs(out.values - ref_vh.values).sum()
+                                    / max(ref_vh.values.sum(), 1e-300))
+                    rows.append((what, m, min(times), err))
+                    bar.update(1)
+            finally:
+                bar.close()
+                if owned:
+                    r.release()
+    w, h = cam.size
+    lines = [f"vdtf bench: {vol.name or args.volume} {vol.shape[::-1]} voxels, {w}x{h} pixels, "
+             f"{args.slices} slices, {args.bins} bins, {samples} samples; {description}",
+             f"{'what':<10} {'method':<10} {'time (ms)':>10} {'Msamples/s':>11} "
+             f"{'rel. L1 vs reference':>21}",
+             "-" * 66]
+    for what, m, t, err in rows:
+        rate = samples / t / 1e6 if t > 0 else float("inf")
+        lines.append(f"{what:<10} {m:<10} {1000 * t:>10.1f} {rate:>11.1f} {err:>21.2e}")
+    lines.append("(best of --repeat runs after one warm-up; the reference runs once; rel. L1 "
+                 "compares alpha for images and the VH for histograms)")
+    print("\n".join(lines))
+    return 0
+
+
+# ----------------------------------------------------------------------------- parser
+def build_parser():
+    """The :class:`argparse.ArgumentParser` of the ``vdtf`` command."""
+    from . import __version__
+
+    parser = _Parser(prog="vdtf", formatter_class=_formatter, epilog=EPILOG,
+                     description=textwrap.fill(
+                         "Visibility-driven transfer functions (Correa & Ma 2009): render a "
+                         "volume, measure how visible each value is in the image (the visibility "
+                         "histogram) and fit the opacity so that the values you care about "
+                         "become visible.", 92))
+    parser.add_argument("--version", action="version", version=f"vdtf {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    def add_common(p, size=(256, 256), slices=256, bins=256):
+        g = p.add_argument_group("input")
+        g.add_argument("--tf", metavar="TF.json",
+                       help="transfer function JSON (TransferFunction.save); default: for the "
+                            f"tooth bells at {DEMO_TF['means']} with peak opacities "
+                            f"{DEMO_TF['amplitudes']}, otherwise at {GENERIC_TF['means']} "
+                            f"(width {GENERIC_TF['sigmas'][0]}) with opacities "
+                            f"{GENERIC_TF['amplitudes']}")
+        g.add_argument("--shape", type=_shape, metavar="NZ,NY,NX",
+                       help=".raw files: array shape, slowest axis first (the tooth is "
+                            "161,94,103)")
+        g.add_argument("--dtype", metavar="DTYPE",
+                       help=".raw files: voxel type, e.g. uint8, int16, float32")
+        g.add_argument("--spacing", type=lambda t: _floats(t, 3, "--spacing"), metavar="X,Y,Z",
+                       help="voxel spacing (default: from the file, or 1,1,1)")
+        g.add_argument("--value-range", type=lambda t: _floats(t, 2, "--value-range"),
+                       metavar="LO,HI", help="values mapped to 0 and 1 of the TF axis (default: "
+                                             "the data's min and max)")
+        g.add_argument("--scalars", metavar="NAME", help="which array of a VTK file to use")
+        g = p.add_argument_group("view and sampling")
+        g.add_argument("--azimuth", type=float, default=30.0,
+                       help="degrees about the vertical axis (default 30)")
+        g.add_argument("--elevation", type=float, default=20.0,
+                       help="degrees above the horizon (default 20)")
+        g.add_argument("--projection", choices=("perspective", "orthographic"),
+                       default="perspective", help="(default perspective)")
+        g.add_argument("--fov", type=float, default=30.0,
+                       help="vertical field of view in degrees, perspective (default 30)")
+        g.add_argument("--size", type=_size, default=size, metavar="N|WxH",
+                       help=f"image size in pixels (default {size[0]})")
+        g.add_argument("--slices", type=_positive_int("--slices"), default=slices,
+                       help=f"view-aligned slices through the volume (default {slices})")
+        g.add_argument("--bins", type=_positive_int("--bins"), default=bins,
+                       help=f"histogram bins and TF table size (default {bins})")
+        g.add_argument("--renderer", choices=("auto", "gpu", "reference"), default="auto",
+                       help="'gpu': OpenGL (headless EGL), 'reference': the exact numpy "
+                            "renderer, 'auto': the GPU if it works, else the reference "
+                            "(default)")
+        g = p.add_argument_group("output")
+        g.add_argument("--colormap", default=None,
+                       help="matplotlib colour map of the image (default: the TF's, else "
+                            "viridis)")
+        g.add_argument("--background", default="black",
+                       help="colour behind the image (default black)")
+        g.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+
+    def add_optimization(p, weights=(0.5, 0.5, 1.0), fit="all"):
+        g = p.add_argument_group("optimization (paper eq. 8: E = β1·E_S + β2·E_V + β3·E_C)")
+        g.add_argument("--weights", type=_weights, default=weights, metavar="B1,B2,B3",
+                       help="β1 (stay close to your opacity), β2 (make important values "
+                            "visible), β3 (parameter bounds); default "
+                            + ",".join(f"{b:g}" for b in weights))
+        g.add_argument("--method", default=None,
+                       help="'cg' (conjugate gradients), 'sd' (steepest descent) or a "
+                            "scipy.optimize.minimize method such as L-BFGS-B; default cg, or "
+                            "L-BFGS-B with --fit amplitudes")
+        g.add_argument("--gradient", choices=("adjoint", "fd"), default="adjoint",
+                       help="exact adjoint gradient (default) or finite differences")
+        g.add_argument("--maxiter", type=_positive_int("--maxiter"), default=30,
+                       help="most iterations (default 30)")
+        g.add_argument("--fit", choices=("all", "amplitudes"), default=fit,
+                       help="which parameters move: all (means, widths, opacities) or only the "
+                            f"peak opacities (then L-BFGS-B holds the rest); default {fit}")
+
+    def add(name, help_text, description, func):
+        p = sub.add_parser(name, help=help_text, description=textwrap.dedent(description),
+                           formatter_class=_formatter)
+        p.set_defaults(func=func)
+        return p
+
+    p = add("render", "render a volume to a PNG image",
+            """\
+            Render VOLUME with a transfer function and save the image as a PNG.
+
+            example:
+              vdtf render tooth --azimuth 60 --size 512 --output tooth.png""",
+            _cmd_render)
+    add_common(p)
+    p.add_argument("volume", metavar="VOLUME", help="volume file or built-in name (tooth, neghip)")
+    p.add_argument("--output", "-o", required=True, metavar="IMAGE.png")
+
+    p = add("histogram", "compute the visibility histogram (CSV or JSON)",
+            """\
+            Compute the visibility histogram: how much of the image's opacity comes from each
+            range of values (paper eq. 4). CSV columns: lo,hi,visibility,normalized (one row
+            per bin, values in data units, visibility in pixels, normalized sums to 1).
+
+            example:
+              vdtf histogram tooth --output vh.csv --plot vh.png""",
+            _cmd_histogram)
+    add_common(p)
+    p.add_argument("volume", metavar="VOLUME", help="volume file or built-in name (tooth, neghip)")
+    p.add_argument("--output", "-o", required=True, metavar="VH.csv|VH.json")
+    p.add_argument("--plot", metavar="VH.png", help="also save the image and the VH plot")
+    p.add_argument("--method", default="auto",
+                   help="GPU histogram method: auto, compute, scatter, gather (default auto)")
+
+    p = add("optimize", "fit the transfer function for visibility (paper §4)",
+            """\
+            Fit the transfer function's parameters so that the values it marks as important
+            become visible, while staying close to it (minimize paper eq. 8). Writes the fitted
+            transfer function as JSON.
+
+            example:
+              vdtf optimize tooth --weights 0.8,0.2,1 --output tf_opt.json --image after.png""",
+            _cmd_optimize)
+    add_common(p)
+    add_optimization(p)
+    p.add_argument("volume", metavar="VOLUME", help="volume file or built-in name (tooth, neghip)")
+    p.add_argument("--output", "-o", required=True, metavar="TF_OUT.json")
+    p.add_argument("--image", metavar="IMAGE.png", help="also render the result")
+    p.add_argument("--plot", metavar="VH.png", help="also plot the result's image and VH")
+
+    p = add("demo", "the whole pipeline on the built-in tooth",
+            """\
+            Render the built-in CT tooth with three bells (the boundary shell, the dentin, the
+            enamel), measure its visibility histogram, optimize the peak opacities for
+            visibility and write before/after images, VH plots, a convergence plot, the
+            transfer functions and a summary into the output folder.
+
+            The demo's defaults: --fit amplitudes (the bells stay where they are),
+            --weights 0.8,0.2,1 and method L-BFGS-B.
+
+            example:
+              vdtf demo --output demo/ --size 192 --slices 192""",
+            _cmd_demo)
+    add_common(p)
+    add_optimization(p, weights=(0.8, 0.2, 1.0), fit="amplitudes")
+    p.add_argument("--output", "-o", required=True, metavar="DIR")
+    p.add_argument("--volume", default=None, help="use another volume instead of the tooth")
+
+    p = add("bench", "time the GPU renderer's methods against the reference",
+            """\
+            Time rendering and visibility histograms with each GPU method and with the numpy
+            reference on the same input, and print a table (time, samples per second, and the
+            relative L1 difference from the reference).
+
+            example:
+              vdtf bench --size 128 --slices 128 --repeat 5""",
+            _cmd_bench)
+    add_common(p, size=(128, 128), slices=128, bins=128)
+    p.add_argument("--volume", default=None, help="volume file or built-in name (default tooth)")
+    p.add_argument("--repeat", type=_positive_int("--repeat"), default=3,
+                   help="timed runs per method (default 3)")
+    return parser
+
+
+def main(argv=None) -> int:
+    """Run the ``vdtf`` command line with ``argv`` (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit status: 0 success, 2 bad input, 1 other failure, 130 interrupted.
+    """
+    debug = os.environ.get("VDTF_DEBUG", "") not in ("", "0")
+    try:
+        parser = build_parser()
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:       # --help, --version
+            return int(exc.code or 0)
+        if getattr(args, "func", None) is None:
+            parser.print_help()
+            return 2
+        if getattr(args, "dtype", None) is not None:
+            try:
+                args.dtype = np.dtype(args.dtype)
+            except TypeError:
+                raise _Error(f"--dtype {args.dtype!r} is not a numpy dtype (e.g. uint8, int16, "
+                             "float32)") from None
+        if getattr(args, "background", None) is not None:
+            from .plot import _check_background
+
+            args.background = _check_background(args.background)
+        if hasattr(args, "colormap") and args.colormap is not None:
+            from .transfer import colormap_table
+
+            colormap_table(args.colormap, 2)
+        return int(args.func(args) or 0)
+    except _Error as exc:
+        _fail(str(exc))
+        return exc.status
+    except KeyboardInterrupt:
+        _fail("interrupted")
+        return 130
+    except (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
+        if debug:
+            raise
+        _fail(_os_message(exc))
+        return 2
+    except (ValueError, TypeError) as exc:
+        if debug:
+            raise
+        _fail(str(exc))
+        return 2
+    except Exception as exc:  # noqa: BLE001 - the CLI reports, never dumps a traceback
+        if debug:
+            raise
+        _fail(f"{type(exc).__name__}: {exc}")
+        return 1
+
+
+def _os_message(exc):
+    if exc.filename and exc.strerror:
+        return f"{exc.strerror}: {exc.filename}"
+    return str(exc)
+
+
+def _fail(message):
+    message = " ".join(str(message).split())
+    print(f"vdtf: error: {message}", file=sys.stderr)

@@ -1,0 +1,712 @@
+"""A Jupyter transfer-function editor with live visibility feedback (paper §4, Figs. 1a–b).
+
+:class:`TransferFunctionEditor` shows the rendered image and its visibility histogram next to
+one row of sliders per Gaussian of a :class:`~vdtf.GaussianMixture`. Every change (a slider, the
+view, adding or removing a bell) renders the image and the VH again, so that the user sees at
+once how the opacity they set is shared out among the values in the picture (paper §4:
+"manual transfer function design with immediate feedback"). An "Optimize" button runs
+:func:`vdtf.optimize` with the β weights set by sliders (paper §4.1–4.2), and "−"/"+" buttons
+next to each slider run :func:`vdtf.explore` on that one parameter (paper §4.3).
+
+Needs ``ipywidgets`` (``pip install vdtf[widgets]``); works without a browser too, which is how
+it is tested: set a slider's ``value`` and read :attr:`TransferFunctionEditor.vh`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+
+import numpy as np
+
+from . import plot as _plot
+from .camera import Camera
+from .transfer import GaussianMixture
+from .volume import Volume
+
+__all__ = ["TransferFunctionEditor", "open_renderer"]
+
+#: Slider ranges: (min, max, step) of the mean and amplitude; widths are on a log slider.
+MEAN_RANGE = (-0.2, 1.2, 0.002)
+AMPLITUDE_RANGE = (0.0, 1.0, 0.001)
+WIDTH_LOG_RANGE = (-4.0, 0.0, 0.01)        # σ from 1e-4 to 1 (normalized units)
+PARAMS = ("mean", "width", "amplitude")    # slider keys, in the order of θ = (μ, σ, a)
+_NAMES = {"mean": "mean", "width": "sigma", "amplitude": "amplitude"}   # param_names prefixes
+
+
+def _ipywidgets():
+    try:
+        import ipywidgets
+    except ImportError as exc:  # pragma: no cover - ipywidgets is a test dependency
+        raise ImportError("vdtf.widgets needs ipywidgets: pip install 'vdtf[widgets]' "
+                          f"(or pip install ipywidgets) ({exc})") from exc
+    return ipywidgets
+
+
+def open_renderer(renderer=None):
+    """Resolve a ``renderer`` argument to ``(backend, owned, description)``.
+
+    Parameters
+    ----------
+    renderer : None, "auto", "gpu", "reference" or Renderer
+        ``None`` or ``"auto"``: a new GPU :class:`vdtf.Renderer` if OpenGL is available, else
+        the numpy reference. ``"gpu"``: a new renderer, or an error. ``"reference"``: the numpy
+        reference (:mod:`vdtf.reference`). A renderer object is used as it is.
+
+    Returns
+    -------
+    backend : Renderer or None
+        ``None`` stands for the reference (what :func:`vdtf.optimize` expects).
+    owned : bool
+        Whether the caller created it and should release it.
+    description : str
+        ``"gpu: <GL renderer string>"`` or ``"reference (numpy)"``.
+
+    Raises
+    ------
+    vdtf.gl.GLUnavailableError
+        With ``"gpu"`` when no OpenGL context can be made.
+    ValueError
+        For an unknown string.
+    """
+    if renderer is None or isinstance(renderer, str):
+        choice = "auto" if renderer is None else renderer
+        if choice not in ("auto", "gpu", "reference"):
+            raise ValueError(f"renderer must be None, 'auto', 'gpu', 'reference' or a "
+                             f"vdtf.Renderer, got {renderer!r}")
+        if choice == "reference":
+            return None, False, "reference (numpy)"
+        from .gl import GLUnavailableError
+
+        try:
+            from .gl.renderer import Renderer
+        except ImportError as exc:  # pragma: no cover - the GL package ships with vdtf
+            if choice == "gpu":
+                raise GLUnavailableError(f"the GPU renderer could not be imported: {exc}") \
+                    from exc
+            return None, False, "reference (numpy)"
+        try:
+            r = Renderer()
+        except GLUnavailableError:
+            if choice == "gpu":
+                raise
+            return None, False, "reference (numpy)"
+        return r, True, f"gpu: {getattr(r, 'renderer_string', 'OpenGL')}"
+    for meth in ("render", "visibility_histogram"):
+        if not callable(getattr(renderer, meth, None)):
+            raise TypeError(f"renderer must be None, 'auto', 'gpu', 'reference' or a "
+                            f"vdtf.Renderer with a {meth}() method, got "
+                            f"{type(renderer).__name__}")
+    return renderer, False, f"gpu: {getattr(renderer, 'renderer_string', type(renderer).__name__)}"
+
+
+def _optimizer():
+    """``(optimize, explore)`` from :mod:`vdtf.optimize`.
+
+    Importing the submodule ``vdtf.optimize`` binds the package attribute ``vdtf.optimize`` to
+    the module, shadowing the function that ``vdtf/__init__.py`` exposes lazily under the same
+    name; re-resolve it so that ``vdtf.optimize(...)`` keeps working after the editor or the
+    command line ran.
+    """
+    import vdtf
+
+    from .optimize import explore, optimize
+
+    if not callable(vars(vdtf).get("optimize", optimize)):
+        vdtf.__getattr__("optimize")
+    return optimize, explore
+
+
+def _render(backend, volume, tf, camera, **kw):
+    if backend is None:
+        from . import reference
+
+        return reference.render(volume, tf, camera, **kw)
+    return backend.render(volume, tf, camera, **kw)
+
+
+def _histogram(backend, volume, tf, camera, **kw):
+    if backend is None:
+        from . import reference
+
+        return reference.visibility_histogram(volume, tf, camera, **kw)
+    return backend.visibility_histogram(volume, tf, camera, **kw)
+
+
+class _HistogramView:
+    """The editor's VH plot: drawn once, then only its curves are redrawn (Agg blitting).
+
+    The visibility is scaled to its peak (``plot_histogram(normalized="peak")``) so the axes,
+    ticks, legend and the data histogram do not change while dragging; they are rendered once
+    into a background that each update restores before drawing the VH and the TF lines.
+    """
+
+    def __init__(self, figsize=(5.2, 3.2), dpi=80):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        self.figure = Figure(figsize=figsize, dpi=dpi)
+        self.canvas = FigureCanvasAgg(self.figure)
+        self._key = None
+        self._background = None
+        self._counts = {}
+
+    def _rebuild(self, vh, tf, target, key):
+        fig = self.figure
+        fig.clear()
+        ax = fig.add_subplot()
+        fig.subplots_adjust(left=0.12, right=0.88, bottom=0.16, top=0.86)
+        vol = vh.volume
+        counts = None
+        if vol is not None:
+            ck = (id(vol), vh.bins)
+            if ck not in self._counts:
+                self._counts = {ck: vol.data_histogram(vh.bins)}
+            counts = self._counts[ck]
+        _plot.plot_histogram(vh, ax=ax, tf=tf, target=target, normalized="peak",
+                             data_histogram=counts if counts is not None else False)
+        oax = ax.opacity_axis
+        self._vis = [p for p in ax.patches if p.get_label() == "visibility"][0]
+        self._edge = [p for p in ax.patches if p.get_label() == "_visibility_edge"][0]
+        lines = {ln.get_label(): ln for ln in oax.get_lines()}
+        self._tf_line = lines.get("opacity")
+        self._target_line = lines.get("user opacity O")
+        self._dynamic = [(ax, self._vis), (ax, self._edge)]
+        self._dynamic += [(oax, ln) for ln in (self._target_line, self._tf_line) if ln is not None]
+        for _, artist in self._dynamic:
+            artist.set_animated(True)
+        self.canvas.draw()
+        self._background = self.canvas.copy_from_bbox(fig.bbox)
+        self._key = key
+
+    def draw(self, vh, tf, target=None) -> bytes:
+        """PNG of the VH under ``tf`` (and the dashed ``target``)."""
+        key = (vh.bins, vh.value_range, id(vh.volume), target is not None)
+        if key != self._key:
+            self._rebuild(vh, tf, target, key)
+        else:
+            peak = float(vh.values.max())
+            vis = vh.values / peak if peak > 0 else np.zeros_like(vh.values)
+            self._vis.set_data(values=vis)
+            self._edge.set_data(values=vis)
+            n = self._tf_line.get_xdata().size
+            self._tf_line.set_ydata(tf.opacity(n))
+            if target is not None and self._target_line is not None:
+                self._target_line.set_ydata(target.opacity(n))
+        self.canvas.restore_region(self._background)
+        for axes, artist in self._dynamic:
+            axes.draw_artist(artist)
+        w, h = self.canvas.get_width_height()
+        rgba = np.asarray(self.canvas.buffer_rgba()).reshape(h, w, 4)
+        return _plot._encode_png(rgba[..., :3], compress_level=1)
+
+
+class TransferFunctionEditor:
+    """Edit a Gaussian-mixture opacity in Jupyter and see its image and visibility at once.
+
+    Parameters
+    ----------
+    volume : Volume
+    camera : Camera, optional
+        The starting view; default ``Camera.orbit(30, 20)``. The orbit sliders start from its
+        azimuth and elevation (an orbit camera) and replace it by an orbit camera with the same
+        projection, field of view and distance when moved.
+    tf : GaussianMixture, optional
+        The starting transfer function; default :func:`vdtf.cli.default_tf` for the volume.
+        It is also the user's target opacity ``O`` (paper eq. 5) until the sliders move.
+    renderer : None, "auto", "gpu", "reference" or Renderer, optional
+        ``None``/``"auto"``: the GPU renderer if OpenGL works here, else the numpy reference
+        (see :func:`open_renderer`). A renderer created here is released by :meth:`close`.
+    bins : int, optional
+        Histogram bins (and TF table size).
+    slices : int, optional
+        View-aligned slices.
+    size : (int, int), optional
+        Image size ``(width, height)`` in pixels; replaces the camera's.
+    colormap : str or array_like, optional
+        Colour map of the image (default ``tf.colormap`` or ``"viridis"``).
+    background : colour, optional
+        Behind the image (default black).
+    weights : sequence of 3 float, optional
+        Starting ``(β1, β2, β3)`` of the optimizer's sliders.
+
+    Attributes
+    ----------
+    widget : ipywidgets.Widget
+        The editor's root widget (displaying the editor displays it).
+    sliders : list of dict
+        Per Gaussian ``{"mean", "width", "amplitude"}`` sliders (width = σ, a log slider) and
+        ``"remove"`` (a button).
+    explore_buttons : list of dict
+        Per Gaussian ``{"mean": (minus, plus), "width": ..., "amplitude": ...}``.
+    azimuth, elevation : ipywidgets.FloatSlider
+        The orbit controls (degrees).
+    betas : tuple of 3 ipywidgets.FloatSlider
+        β1, β2, β3 of paper eq. 8.
+    method, fit : ipywidgets.Dropdown
+        Optimizer method (``"cg"``, ``"sd"``, ``"L-BFGS-B"``) and what to fit (``"all"`` or
+        ``"amplitudes"``: only the peak opacities move).
+    maxiter : ipywidgets.BoundedIntText
+        Most iterations of one "Optimize".
+    add_button, optimize_button, reset_button : ipywidgets.Button
+    progress : ipywidgets.IntProgress
+        Iterations of the running optimization.
+    image_widget, vh_widget : ipywidgets.Image
+        The picture and the VH plot (PNG).
+    status : ipywidgets.HTML
+        What happened last (latency, energies, messages).
+    vh : VisibilityHistogram
+        The current visibility histogram.
+    image : vdtf.plot.Image
+        The current image (premultiplied RGBA).
+    last_latency : float
+        Seconds taken by the last redraw (render + VH + plot + PNG encoding).
+    timings : dict
+        The parts of the last redraw: ``render``, ``histogram``, ``plot`` (seconds).
+    last_result : OptimizeResult or ExploreResult or None
+        What the last "Optimize" or "explore" produced.
+
+    Notes
+    -----
+    The optimizer's target opacity ``O`` is :attr:`target`: the TF as the user last set it by
+    hand. "Optimize" starts from the current TF, fits it with :func:`vdtf.optimize` (method,
+    iterations and β from the controls; the importance is ``O``) and shows the result; the VH
+    plot then draws ``O`` dashed. "explore −/+" moves one parameter down/up until the energy
+    (same β and ``O``) stops falling (paper §4.3). "reset" returns to ``O``.
+
+    Examples
+    --------
+    >>> import vdtf
+    >>> from vdtf.widgets import TransferFunctionEditor
+    >>> vol = vdtf.datasets.box((12, 12, 12), value=1.0, margin=2)
+    >>> ed = TransferFunctionEditor(vol, tf=vdtf.GaussianMixture([0.9], [0.1], [0.3]),
+    ...                             renderer="reference", size=(24, 24), bins=32, slices=24)
+    >>> before = ed.vh.total
+    >>> ed.sliders[0]["amplitude"].value = 0.9
+    >>> bool(ed.vh.total > before)
+    True
+    >>> ed.close()
+    """
+
+    def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=128, slices=128,
+                 size=(256, 256), colormap=None, background=_plot.DEFAULT_BACKGROUND,
+                 weights=(0.5, 0.5, 1.0)):
+        w = _ipywidgets()
+        if not isinstance(volume, Volume):
+            raise TypeError(f"volume must be a vdtf.Volume, got {type(volume).__name__}")
+        if camera is None:
+            camera = Camera.orbit(30, 20, size=size)
+        elif not isinstance(camera, Camera):
+            raise TypeError(f"camera must be a vdtf.Camera or None, got {type(camera).__name__}")
+        if tf is None:
+            from .cli import default_tf
+
+            tf = default_tf(volume)
+        if not isinstance(tf, GaussianMixture):
+            raise TypeError(f"tf must be a vdtf.GaussianMixture (the editor has one slider row "
+                            f"per Gaussian), got {type(tf).__name__}")
+        weights = tuple(float(b) for b in weights)
+        if len(weights) != 3:
+            raise ValueError(f"weights must be 3 numbers (β1, β2, β3), got {weights!r}")
+        self.volume = volume
+        self.bins = int(bins)
+        self.slices = int(slices)
+        self.size = tuple(int(s) for s in size)
+        self.colormap = colormap
+        self.background = _plot._check_background(background)
+        self._camera = camera.with_size(self.size)
+        self._tf = tf
+        self._target = tf
+        self._holding = 0     # >0 inside hold(): redraw once at the end
+        self._syncing = 0     # >0 while the sliders follow the TF: ignore their events
+        self._renderer, self._owns_renderer, self.backend = open_renderer(renderer)
+        self.vh = None
+        self.image = None
+        self.last_latency = float("nan")
+        self.timings = {}
+        self.last_result = None
+        self._closed = False
+
+        # --- view, figure -----------------------------------------------------------------
+        az = camera.azimuth if camera.azimuth is not None else 30.0
+        el = camera.elevation if camera.elevation is not None else 20.0
+        self.azimuth = w.FloatSlider(value=az, min=-180.0, max=180.0, step=1.0,
+                                     description="azimuth", continuous_update=True)
+        self.elevation = w.FloatSlider(value=el, min=-89.0, max=89.0, step=1.0,
+                                       description="elevation", continuous_update=True)
+        for s in (self.azimuth, self.elevation):
+            s.observe(self._on_view, names="value")
+        W, H = self.size
+        self.image_widget = w.Image(format="png", width=W, height=H)
+        self.vh_widget = w.Image(format="png")
+        self._view = _HistogramView()
+        self.status = w.HTML(value="")
+
+        # --- Gaussians ----------------------------------------------------------------------
+        self.sliders = []
+        self.explore_buttons = []
+        self._rows = w.VBox()
+        self.add_button = w.Button(description="add Gaussian", icon="plus",
+                                   tooltip="add a bell at the middle of the value range")
+        self.add_button.on_click(lambda _b: self.add_component())
+        self.reset_button = w.Button(description="reset", icon="undo",
+                                     tooltip="back to the target opacity O (your last manual "
+                                             "setting)")
+        self.reset_button.on_click(lambda _b: self.reset())
+
+        # --- optimizer ----------------------------------------------------------------------
+        names = ("β1 (user)", "β2 (visib.)", "β3 (bounds)")
+        self.betas = tuple(w.FloatSlider(value=b, min=0.0, max=max(1.0, b), step=0.01,
+                                         description=n, continuous_update=False)
+                           for b, n in zip(weights, names))
+        self.method = w.Dropdown(options=["cg", "sd", "L-BFGS-B"], value="cg",
+                                 description="method")
+        self.fit = w.Dropdown(options=[("all parameters", "all"),
+                                       ("opacities only", "amplitudes")],
+                              value="all", description="fit")
+        self.maxiter = w.BoundedIntText(value=20, min=1, max=500, description="iterations")
+        self.optimize_button = w.Button(description="Optimize", button_style="primary",
+                                        icon="magic", tooltip="fit the TF so that the important "
+                                                              "values become visible (paper §4)")
+        self.optimize_button.on_click(lambda _b: self.optimize())
+        self.progress = w.IntProgress(value=0, min=0, max=20, description="progress")
+
+        self._rebuild_rows()
+        view_box = w.VBox([self.image_widget, self.azimuth, self.elevation])
+        vh_box = w.VBox([self.vh_widget, self.status])
+        opt_box = w.VBox([w.HTML("<b>Optimize</b> (E = β1·E_S + β2·E_V + β3·E_C, paper eq. 8)"),
+                          w.HBox(list(self.betas[:2])), w.HBox([self.betas[2], self.method]),
+                          w.HBox([self.fit, self.maxiter]),
+                          w.HBox([self.optimize_button, self.progress])])
+        tf_box = w.VBox([w.HTML("<b>Gaussians</b> (mean, width σ, peak opacity; −/+ explore "
+                                "one parameter, paper §4.3)"), self._rows,
+                         w.HBox([self.add_button, self.reset_button])])
+        self.widget = w.VBox([w.HBox([view_box, vh_box]), tf_box, opt_box])
+        self.update()
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def tf(self) -> GaussianMixture:
+        """The current transfer function (settable: the sliders follow, ``O`` too)."""
+        return self._tf
+
+    @tf.setter
+    def tf(self, tf):
+        if not isinstance(tf, GaussianMixture):
+            raise TypeError(f"tf must be a vdtf.GaussianMixture, got {type(tf).__name__}")
+        self._set_tf(tf, target=True)
+
+    @property
+    def target(self) -> GaussianMixture:
+        """The user's opacity ``O`` (paper eq. 5): the TF as last set by hand."""
+        return self._target
+
+    @target.setter
+    def target(self, tf):
+        if not isinstance(tf, GaussianMixture):
+            raise TypeError(f"target must be a vdtf.GaussianMixture, got {type(tf).__name__}")
+        self._target = tf
+        self.update()
+
+    @property
+    def camera(self) -> Camera:
+        """The current camera."""
+        return self._camera
+
+    @property
+    def weights(self) -> tuple:
+        """``(β1, β2, β3)`` from the sliders."""
+        return tuple(float(s.value) for s in self.betas)
+
+    @property
+    def renderer(self):
+        """The GPU renderer in use, or ``None`` when the reference is used."""
+        return self._renderer
+
+    # ------------------------------------------------------------------ building
+    @contextlib.contextmanager
+    def hold(self):
+        """Change several widgets without a redraw per change (one :meth:`update` at the end)."""
+        self._holding += 1
+        try:
+            yield self
+        finally:
+            self._holding -= 1
+        if self._holding == 0:
+            self.update()
+
+    def _slider_values(self, i):
+        tf = self._tf
+        return float(tf.means[i]), float(tf.sigmas[i]), float(tf.amplitudes[i])
+
+    def _rebuild_rows(self):
+        w = _ipywidgets()
+        old = list(self._rows.children)
+        for row in self.sliders:
+            for key in PARAMS:
+                row[key].unobserve_all()
+        self.sliders, self.explore_buttons, rows = [], [], []
+        narrow = w.Layout(width="2.2em", padding="0")
+        for i in range(self._tf.n_components):
+            mu, sigma, amp = self._slider_values(i)
+            mean = w.FloatSlider(value=mu, min=MEAN_RANGE[0], max=MEAN_RANGE[1],
+                                 step=MEAN_RANGE[2], description="mean", readout_format=".3f",
+                                 continuous_update=True)
+            width = w.FloatLogSlider(value=sigma, base=10, min=WIDTH_LOG_RANGE[0],
+                                     max=WIDTH_LOG_RANGE[1], step=WIDTH_LOG_RANGE[2],
+                                     description="width σ", readout_format=".4f",
+                                     continuous_update=True)
+            amplitude = w.FloatSlider(value=amp, min=AMPLITUDE_RANGE[0], max=AMPLITUDE_RANGE[1],
+                                      step=AMPLITUDE_RANGE[2], description="opacity",
+                                      readout_format=".3f", continuous_update=True)
+            remove = w.Button(description="", icon="trash", tooltip=f"remove Gaussian {i}",
+                              layout=w.Layout(width="3em"),
+                              disabled=self._tf.n_components == 1)
+            row = {"mean": mean, "width": width, "amplitude": amplitude, "remove": remove}
+            buttons = {}
+            cells = [w.HTML(f"<b>{i}</b>", layout=w.Layout(width="1.5em"))]
+            for key in PARAMS:
+                row[key].observe(self._on_slider(i, key), names="value")
+                minus = w.Button(description="−", tooltip=f"explore {_NAMES[key]}[{i}] downwards",
+                                 layout=narrow)
+                plus = w.Button(description="+", tooltip=f"explore {_NAMES[key]}[{i}] upwards",
+                                layout=narrow)
+                minus.on_click(self._on_explore(i, key, -1))
+                plus.on_click(self._on_explore(i, key, +1))
+                buttons[key] = (minus, plus)
+                cells += [row[key], minus, plus]
+            remove.on_click(self._on_remove(i))
+            cells.append(remove)
+            self.sliders.append(row)
+            self.explore_buttons.append(buttons)
+            rows.append(w.HBox(cells))
+        self._rows.children = rows
+        for box in old:
+            for child in _walk(box):
+                child.close()
+
+    def _sync_sliders(self):
+        """Move the sliders to the current TF without triggering redraws."""
+        if len(self.sliders) != self._tf.n_components:
+            self._rebuild_rows()
+            return
+        self._syncing += 1
+        try:
+            for i, row in enumerate(self.sliders):
+                for key, v in zip(PARAMS, self._slider_values(i)):
+                    row[key].value = v
+        finally:
+            self._syncing -= 1
+
+    def _set_tf(self, tf, *, target):
+        self._tf = tf
+        if target:
+            self._target = tf
+        self._sync_sliders()
+        self.update()
+
+    # ------------------------------------------------------------------ events
+    def _on_slider(self, i, key):
+        k = PARAMS.index(key)
+
+        def handler(change):
+            if self._syncing:
+                return
+            theta = self._tf.params
+            theta[3 * i + k] = float(change["new"])
+            try:
+                tf = self._tf.with_params(theta)
+            except ValueError as exc:
+                self._message(f"not applied: {exc}", error=True)
+                return
+            self._tf = tf
+            self._target = tf          # a manual change is the user's new design O
+            self.update()
+        return handler
+
+    def _on_remove(self, i):
+        return lambda _b: self.remove_component(i)
+
+    def _on_explore(self, i, key, direction):
+        return lambda _b: self.explore(f"{_NAMES[key]}[{i}]", direction)
+
+    def _on_view(self, change):
+        if self._syncing:
+            return
+        self.set_view(self.azimuth.value, self.elevation.value, _from_slider=True)
+
+    # ------------------------------------------------------------------ actions
+    def set_view(self, azimuth, elevation, *, _from_slider=False):
+        """Orbit the camera to ``azimuth``/``elevation`` (degrees) and redraw."""
+        c = self._camera
+        self._camera = Camera.orbit(float(azimuth), float(elevation), distance=c.distance,
+                                    projection=c.projection, fov=c.fov, size=self.size,
+                                    height=c.height)
+        if not _from_slider:
+            self._syncing += 1
+            try:
+                self.azimuth.value, self.elevation.value = float(azimuth), float(elevation)
+            finally:
+                self._syncing -= 1
+        self.update()
+
+    def add_component(self, mean=0.5, sigma=0.05, amplitude=0.2):
+        """Append a Gaussian (a new slider row) and redraw."""
+        self._set_tf(self._tf.add_component(mean, sigma, amplitude), target=True)
+
+    def remove_component(self, i):
+        """Remove Gaussian ``i`` (not the last one left) and redraw."""
+        if self._tf.n_components == 1:
+            self._message("a mixture needs at least one Gaussian; add another one first",
+                          error=True)
+            return
+        self._set_tf(self._tf.remove_component(i), target=True)
+
+    def reset(self):
+        """Go back to the target opacity ``O``."""
+        self._set_tf(self._target, target=False)
+
+    def optimize(self, **kwargs):
+        """Run :func:`vdtf.optimize` from the current TF towards visibility of ``O``'s values.
+
+        β, method, what to fit and iterations come from the controls; ``kwargs`` go to
+        :func:`vdtf.optimize` (e.g. ``bounds=``, ``importance=``). With "opacities only" the
+        means and widths are held by equal hard bounds, which needs a bounded scipy method:
+        ``"L-BFGS-B"`` runs whatever the method control says. The progress bar follows the
+        iterations. Returns the :class:`~vdtf.optimize.OptimizeResult` (also
+        :attr:`last_result`).
+        """
+        optimize, _ = _optimizer()
+
+        method = self.method.value
+        if self.fit.value == "amplitudes":
+            p = self._tf.params
+            lo, hi = p.copy(), p.copy()
+            lo[2::3], hi[2::3] = 0.0, 1.0
+            kwargs.setdefault("bounds", (lo, hi))
+            method = "L-BFGS-B"
+        maxiter = int(self.maxiter.value)
+        self.progress.max = maxiter
+        self.progress.value = 0
+        self.progress.bar_style = "info"
+        self.optimize_button.disabled = True
+
+        def callback(res):
+            self.progress.value = min(int(res.nit), maxiter)
+            self._message(f"iteration {res.nit}: E = {res.fun:.5g}")
+
+        opts = dict(kwargs.pop("options", None) or {})
+        opts.setdefault("maxiter", maxiter)
+        try:
+            res = optimize(self.volume, self._tf, self._camera, renderer=self._renderer,
+                           target=kwargs.pop("target", self._target), weights=self.weights,
+                           method=method, callback=callback, options=opts,
+                           bins=self.bins, slices=self.slices, **kwargs)
+        except (ValueError, TypeError, RuntimeError) as exc:
+            self.progress.bar_style = "danger"
+            self._message(f"optimize failed: {exc}", error=True)
+            raise
+        finally:
+            self.optimize_button.disabled = False
+        self.progress.value = maxiter
+        self.progress.bar_style = "success"
+        self.last_result = res
+        e0 = res.history[0]["energy"] if res.history else float("nan")
+        self._set_tf(res.tf, target=False)
+        self._message(f"optimized ({res.method}): E {e0:.5g} → {res.fun:.5g} in {res.nit} "
+                      f"iterations; {res.message}", keep_latency=True)
+        return res
+
+    def explore(self, parameter, direction=+1, **kwargs):
+        """Run :func:`vdtf.explore` on one parameter (name like ``"amplitude[1]"`` or index).
+
+        Returns the :class:`~vdtf.optimize.ExploreResult` (also :attr:`last_result`).
+        """
+        _, explore = _optimizer()
+
+        try:
+            res = explore(self.volume, self._tf, self._camera, parameter=parameter,
+                          direction=direction, renderer=self._renderer,
+                          target=kwargs.pop("target", self._target), weights=self.weights,
+                          bins=self.bins, slices=self.slices, **kwargs)
+        except (ValueError, TypeError) as exc:
+            self._message(f"explore failed: {exc}", error=True)
+            raise
+        self.last_result = res
+        self._set_tf(res.tf, target=False)
+        sign = "+" if direction > 0 else "−"
+        self._message(f"explored {res.name} {sign}: {res.start:.4g} → {res.value:.4g}, "
+                      f"E = {res.fun:.5g}. {res.message}", keep_latency=True)
+        return res
+
+    # ------------------------------------------------------------------ drawing
+    def _message(self, text, *, error=False, keep_latency=False):
+        import html
+
+        colour = "#b00020" if error else "#333"
+        lat = ""
+        if keep_latency and np.isfinite(self.last_latency):
+            lat = f"<br><small>redraw {1000 * self.last_latency:.0f} ms · {self.backend}</small>"
+        self.status.value = f"<span style='color:{colour}'>{html.escape(text)}</span>{lat}"
+
+    def update(self):
+        """Render the image and the VH for the current TF and view, and redraw both.
+
+        Sets :attr:`image`, :attr:`vh`, :attr:`last_latency` and :attr:`timings`.
+        """
+        if self._holding or self._closed:
+            return
+        t0 = time.perf_counter()
+        kw = dict(bins=self.bins, slices=self.slices)
+        img = _render(self._renderer, self.volume, self._tf, self._camera,
+                      colormap=self.colormap, **kw)
+        t1 = time.perf_counter()
+        vh = _histogram(self._renderer, self.volume, self._tf, self._camera, **kw)
+        t2 = time.perf_counter()
+        self.image = _plot.Image(img, background=self.background)
+        self.vh = vh
+        self.image_widget.value = self.image.to_png(compress_level=1)
+        target = None if self._target == self._tf else self._target
+        self.vh_widget.value = self._view.draw(vh, self._tf, target)
+        t3 = time.perf_counter()
+        self.last_latency = t3 - t0
+        self.timings = {"render": t1 - t0, "histogram": t2 - t1, "plot": t3 - t2}
+        self.status.value = (f"<small>redraw {1000 * self.last_latency:.0f} ms "
+                             f"(render {1000 * (t1 - t0):.0f}, VH {1000 * (t2 - t1):.0f}, "
+                             f"plot {1000 * (t3 - t2):.0f}) · {self.backend} · "
+                             f"visible {vh.total / max(1, np.prod(self.size)):.1%} of the "
+                             "image</small>")
+
+    # ------------------------------------------------------------------ display, lifetime
+    def _repr_mimebundle_(self, **kwargs):
+        return self.widget._repr_mimebundle_(**kwargs)
+
+    def close(self):
+        """Close the widgets and release a renderer the editor created. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        for child in _walk(self.widget):
+            child.close()
+        if self._owns_renderer and self._renderer is not None:
+            self._renderer.release()
+        self._renderer = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __repr__(self):
+        return (f"TransferFunctionEditor({self._tf!r}, camera=azimuth {self.azimuth.value:g}, "
+                f"elevation {self.elevation.value:g}, backend={self.backend!r})")
+
+
+def _walk(widget):
+    """All widgets below and including ``widget`` (children first)."""
+    out = []
+    for child in getattr(widget, "children", ()) or ():
+        out += _walk(child)
+    out.append(widget)
+    return out

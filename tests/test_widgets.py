@@ -1,0 +1,194 @@
+"""vdtf.widgets.TransferFunctionEditor driven without a browser: set widget values, check results."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+pytest.importorskip("ipywidgets", reason="the editor needs ipywidgets")
+
+import vdtf  # noqa: E402
+from vdtf.widgets import TransferFunctionEditor, open_renderer  # noqa: E402
+
+KW = dict(size=(32, 32), bins=32, slices=24)
+
+
+@pytest.fixture(scope="module")
+def vol():
+    """An off-centre block (value 1) inside a shell of value 0.5: the view matters."""
+    data = np.zeros((12, 14, 16), np.float32)
+    data[2:10, 2:12, 2:14] = 0.5
+    data[3:7, 4:9, 3:8] = 1.0
+    return vdtf.Volume(data, value_range=(0.0, 1.0), name="blocks")
+
+
+def tf0():
+    return vdtf.GaussianMixture([0.5, 1.0], [0.08, 0.08], [0.2, 0.6])
+
+
+@pytest.fixture
+def editor(vol):
+    ed = TransferFunctionEditor(vol, tf=tf0(), renderer="reference", **KW)
+    yield ed
+    ed.close()
+
+
+def test_builds_and_draws(editor):
+    assert editor.backend == "reference (numpy)" and editor.renderer is None
+    assert editor.image.shape == (32, 32, 4)
+    assert editor.vh.bins == 32
+    assert editor.image_widget.value[:4] == b"\x89PNG"
+    assert editor.vh_widget.value[:4] == b"\x89PNG"
+    assert editor.last_latency > 0 and set(editor.timings) == {"render", "histogram", "plot"}
+    assert len(editor.sliders) == 2 and len(editor.explore_buttons) == 2
+    # the editor's results are what the reference gives for the same inputs
+    ref = vdtf.reference.visibility_histogram(editor.volume, editor.tf, editor.camera, bins=32,
+                                              slices=24)
+    np.testing.assert_allclose(editor.vh.values, ref.values)
+    assert editor.widget is not None and "application/vnd.jupyter.widget-view+json" in \
+        editor._repr_mimebundle_()
+
+
+def test_amplitude_slider_changes_image_and_vh(editor):
+    vh0, img0 = editor.vh.values.copy(), np.array(editor.image)
+    png0 = editor.vh_widget.value
+    editor.sliders[0]["amplitude"].value = 0.9
+    assert editor.tf.amplitudes.tolist() == [0.9, 0.6]
+    assert editor.target == editor.tf                     # a manual change is the new target O
+    # more opacity in the shell (value 0.5): more of its visibility, the image changes
+    b = 16                                                 # bin of value 0.5 with 32 bins
+    assert editor.vh.values[b] > vh0[b]
+    assert not np.allclose(np.array(editor.image), img0)
+    assert editor.vh_widget.value != png0
+
+
+def test_mean_and_width_sliders(editor):
+    editor.sliders[1]["mean"].value = 0.9
+    editor.sliders[1]["width"].value = 0.02
+    assert editor.tf.means[1] == pytest.approx(0.9)
+    assert editor.tf.sigmas[1] == pytest.approx(0.02)
+    ref = vdtf.reference.visibility_histogram(editor.volume, editor.tf, editor.camera, bins=32,
+                                              slices=24)
+    np.testing.assert_allclose(editor.vh.values, ref.values)
+
+
+def test_orbit_sliders_move_the_camera(editor):
+    img0 = np.array(editor.image)
+    editor.azimuth.value = 120.0
+    editor.elevation.value = -40.0
+    assert (editor.camera.azimuth, editor.camera.elevation) == (120.0, -40.0)
+    assert editor.camera.size == (32, 32)
+    assert not np.allclose(np.array(editor.image), img0)
+    editor.set_view(10, 5)
+    assert (editor.azimuth.value, editor.elevation.value) == (10.0, 5.0)
+
+
+def test_add_and_remove_gaussians(editor):
+    editor.add_button.click()
+    assert editor.tf.n_components == 3 and len(editor.sliders) == 3
+    assert editor.tf.means[2] == 0.5
+    editor.sliders[2]["amplitude"].value = 0.7           # new rows are live
+    assert editor.tf.amplitudes[2] == pytest.approx(0.7)
+    editor.sliders[0]["remove"].click()
+    assert editor.tf.n_components == 2
+    np.testing.assert_allclose(editor.tf.means, [1.0, 0.5])
+    editor.remove_component(0)
+    assert editor.tf.n_components == 1
+    assert editor.sliders[0]["remove"].disabled
+    editor.remove_component(0)                            # refused with a message, no error
+    assert editor.tf.n_components == 1 and "at least one" in editor.status.value
+
+
+def test_hold_batches_redraws(editor, monkeypatch):
+    import vdtf.widgets as widgets
+
+    calls = []
+    real = widgets._render
+    monkeypatch.setattr(widgets, "_render", lambda *a, **k: (calls.append(1), real(*a, **k))[1])
+    with editor.hold():
+        editor.sliders[0]["amplitude"].value = 0.5
+        editor.sliders[1]["amplitude"].value = 0.5
+    assert editor.tf.amplitudes.tolist() == [0.5, 0.5]
+    assert calls == [1]                                   # one redraw for both changes
+
+
+def test_tf_setter_moves_the_sliders(editor):
+    new = vdtf.GaussianMixture([0.3, 0.6, 0.95], [0.05, 0.1, 0.02], [0.1, 0.2, 0.3])
+    editor.tf = new
+    assert editor.tf == new and editor.target == new
+    assert [row["mean"].value for row in editor.sliders] == pytest.approx([0.3, 0.6, 0.95])
+    assert [row["width"].value for row in editor.sliders] == pytest.approx([0.05, 0.1, 0.02])
+    with pytest.raises(TypeError, match="GaussianMixture"):
+        editor.tf = vdtf.Box(0.2, 0.4)
+
+
+def test_optimize_button_runs_with_progress(editor):
+    seen = []
+    editor.progress.observe(lambda ch: seen.append(ch["new"]), names="value")
+    editor.maxiter.value = 2
+    editor.betas[1].value = 0.9
+    editor.optimize_button.click()
+    res = editor.last_result
+    assert res is not None and res.nit <= 2
+    assert editor.weights == (0.5, 0.9, 1.0) and tuple(res.weights) == (0.5, 0.9, 1.0)
+    assert editor.tf == res.tf
+    assert editor.target == tf0()                         # O stays the user's design
+    assert [row["amplitude"].value for row in editor.sliders] == \
+        pytest.approx(res.tf.amplitudes.tolist(), abs=1e-3)
+    assert editor.progress.value == editor.progress.max == 2
+    assert 1 in seen                                      # the callback moved the bar
+    assert res.fun <= res.history[0]["energy"]
+    np.testing.assert_allclose(editor.vh.values, res.histogram.values, rtol=1e-9)
+    assert "optimized" in editor.status.value
+    editor.reset_button.click()
+    assert editor.tf == tf0()
+
+
+def test_optimize_opacities_only_keeps_means_and_widths(editor):
+    editor.fit.value = "amplitudes"
+    editor.maxiter.value = 3
+    res = editor.optimize()
+    assert res.method == "L-BFGS-B"
+    np.testing.assert_allclose(res.tf.means, tf0().means)
+    np.testing.assert_allclose(res.tf.sigmas, tf0().sigmas)
+
+
+def test_explore_buttons(editor):
+    minus, plus = editor.explore_buttons[0]["amplitude"]
+    minus.click()
+    res = editor.last_result
+    assert res.name == "amplitude[0]"
+    assert res.value <= 0.2 and editor.tf.amplitudes[0] == pytest.approx(res.value)
+    assert res.fun <= res.energies[0]
+    plus.click()
+    assert editor.last_result.name == "amplitude[0]"
+    editor.explore_buttons[1]["width"][1].click()
+    assert editor.last_result.name == "sigma[1]"
+
+
+def test_bad_arguments(vol):
+    with pytest.raises(TypeError, match="volume must be a vdtf.Volume"):
+        TransferFunctionEditor(np.zeros((4, 4, 4)))
+    with pytest.raises(TypeError, match="GaussianMixture"):
+        TransferFunctionEditor(vol, tf=vdtf.Box(0.1, 0.2), renderer="reference", **KW)
+    with pytest.raises(ValueError, match="renderer must be"):
+        open_renderer("cuda")
+    with pytest.raises(TypeError, match="renderer must be"):
+        open_renderer(object())
+
+
+def test_default_tf_and_camera(vol):
+    with TransferFunctionEditor(vol, renderer="reference", **KW) as ed:
+        assert ed.tf == vdtf.cli.default_tf(vol)
+        assert (ed.camera.azimuth, ed.camera.elevation) == (30.0, 20.0)
+
+
+def test_gpu_editor_matches_the_reference(vol, renderer):
+    with TransferFunctionEditor(vol, tf=tf0(), renderer=renderer, **KW) as ed:
+        assert ed.renderer is renderer and ed.backend.startswith("gpu")
+        ed.sliders[0]["amplitude"].value = 0.5
+        ref = vdtf.reference.visibility_histogram(vol, ed.tf, ed.camera, bins=32, slices=24)
+        assert np.abs(ed.vh.values - ref.values).sum() / ref.values.sum() < 1e-4
+    assert not renderer._released                          # not the editor's to release
