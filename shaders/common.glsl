@@ -93,12 +93,14 @@ float depth_of_slice(int k) {
     return u_d0 + (float(k) + 0.5) * u_ds;
 }
 
+// A voxel's value relative to the low end of the range, v - lo: interpolating these instead
+// of the raw values keeps float32 precise for data far from zero (e.g. 1e5 + small changes).
 float fetch(ivec3 i) {
     float v = float(texelFetch(u_volume, i, 0).r);
 #if HAS_NONFINITE
     if (isinf(v)) v = v > 0.0 ? u_range.y : u_range.x;
 #endif
-    return v;
+    return v - u_range.x;
 }
 
 float lerp(float a, float b, float t) {
@@ -128,8 +130,9 @@ bool classify(Ray r, float z, out int bin, out vec3 c) {
     if (any(lessThan(c, vec3(0.0))) || any(greaterThan(c, vec3(u_dims - 1)))) return false;
     float v = interpolate(c);
     if (isnan(v)) return false;
-    // (v - lo) * N / (hi - lo), multiplied first as in the reference: exact on bin edges
-    float x = clamp((v - u_range.x) * float(u_bins) / u_span, 0.0, float(u_bins));
+    // (v - lo) * N / (hi - lo) (fetch() subtracted lo), multiplied first as in the reference:
+    // exact on bin edges
+    float x = clamp(v * float(u_bins) / u_span, 0.0, float(u_bins));
     bin = min(int(floor(x)), u_bins - 1);
     return true;
 }
