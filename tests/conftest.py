@@ -72,10 +72,11 @@ def _gl_session_context():
 def gl_context(_gl_session_context):
     """The session's moderngl context, made current for the test, ``ctx.error`` checked."""
     ctx = _gl_session_context
-    with ctx:
-        assert ctx.error == "GL_NO_ERROR", "a GL error was pending before the test"
-        yield ctx
-        err = ctx.error
+    ctx.__enter__()  # make it current (other tests may have made their own contexts current)
+    assert ctx.error == "GL_NO_ERROR", "a GL error was pending before the test"
+    yield ctx
+    ctx.__enter__()
+    err = ctx.error
     assert err == "GL_NO_ERROR", f"the test left GL error {err}"
 
 
@@ -90,10 +91,11 @@ def _session_renderer(_gl_session_context):
 def renderer(_session_renderer):
     """The session's renderer, with ``ctx.error`` checked around the test."""
     ctx = _session_renderer.ctx
-    with ctx:
-        assert ctx.error == "GL_NO_ERROR", "a GL error was pending before the test"
-        yield _session_renderer
-        err = ctx.error
+    ctx.__enter__()
+    assert ctx.error == "GL_NO_ERROR", "a GL error was pending before the test"
+    yield _session_renderer
+    ctx.__enter__()
+    err = ctx.error
     assert err == "GL_NO_ERROR", f"the test left GL error {err}"
 
 

@@ -240,3 +240,12 @@ def test_no_gradient_texture_without_shading(gl_context):
         assert r._gradient_tex is None
         r.render(vol, TF, vdtf.Camera.orbit(size=(8, 8)), slices=8, shading=True)
         assert r._gradient_tex is not None
+
+
+def test_auto_runs_the_fastest_measured_method(renderer):
+    vol = vdtf.datasets.shells(16)
+    vh = renderer.visibility_histogram(vol, TF, vdtf.Camera.orbit(size=(8, 8)), bins=16,
+                                       slices=8)
+    timings = renderer.calibration
+    assert set(timings) == {"compute", "scatter"}
+    assert vh.method == min(timings, key=timings.get) == renderer.auto_method()

@@ -47,13 +47,17 @@ _NEAREST = 0x2600  # GL_NEAREST
 
 
 def _current(method):
-    """Run a public method with this renderer's context made current (and restore the old one),
-    so that several renderers and contexts can be used side by side."""
+    """Make this renderer's context current before a public method runs, so that several
+    renderers and contexts can be used side by side. The context stays current afterwards
+    (restoring a previous context is unsafe once that context has been released)."""
     @functools.wraps(method)
     def wrapper(self, *args, **kwargs):
         self._check_alive()
-        with self.ctx:
-            return method(self, *args, **kwargs)
+        self.ctx.__enter__()
+        # moderngl rebinds "the current framebuffer" after creating one: make sure that is
+        # not a framebuffer some other renderer on this context has released
+        self._default_fbo.use()
+        return method(self, *args, **kwargs)
     return wrapper
 
 
@@ -100,6 +104,8 @@ class Renderer:
         self._own_context = context is None
         self.ctx = create_context() if context is None else context
         self._released = False
+        self._auto = None
+        self.calibration = {}
         self._programs = {}
         self._volume_ref = None
         self._volume_key = None
@@ -112,6 +118,7 @@ class Renderer:
         self._targets = {}
         self._poly_vbo = None
         self._poly_vao = {}
+        self._default_fbo = self.ctx.detect_framebuffer(0)
         limits = self.ctx.info
         self.max_3d_texture_size = int(limits.get("GL_MAX_3D_TEXTURE_SIZE", 2048))
         self.max_texture_size = int(limits.get("GL_MAX_TEXTURE_SIZE", 8192))
@@ -133,6 +140,10 @@ class Renderer:
             self.ctx.__enter__()
         except Exception:  # pragma: no cover - context already gone
             pass
+        try:
+            self._default_fbo.use()  # never leave one of ours bound on a shared context
+        except Exception:  # pragma: no cover
+            pass
         objs = [self._volume_tex, self._gradient_tex, self._poly_vbo]
         objs += list(self._poly_vao.values())
         objs += list(self._tables.values()) + list(self._buffers.values())
@@ -152,10 +163,6 @@ class Renderer:
         self._poly_vao.clear()
         self._volume_tex = None
         self._gradient_tex = None
-        try:
-            self.ctx.__exit__(None, None, None)
-        except Exception:  # pragma: no cover
-            pass
         if self._own_context:
             self.ctx.release()
 
@@ -658,6 +665,35 @@ class Renderer:
         return data.astype(np.float64).sum(axis=0)
 
     # ------------------------------------------------------------------ public API
+    def auto_method(self):
+        """The histogram method ``"auto"`` runs: the fastest of the exact methods here.
+
+        Measured once per renderer on a small synthetic scene (``self.calibration`` keeps the
+        timings). All three methods meet the accuracy target; the gather method is never faster
+        than scatter (it reads every tile once per bin), so the race is compute against scatter.
+        On Mesa llvmpipe point setup is slow (~7 Mpoints/s) and compute wins by ~10x.
+        """
+        if self._auto is None:
+            from ..transfer import GaussianMixture
+            from ..camera import Camera
+
+            rng = np.random.default_rng(0)
+            vol = Volume(rng.random((24, 24, 24)).astype(np.float32))
+            tf = GaussianMixture([0.5], [0.2], [0.3])
+            cam = Camera.orbit(30, 20, size=(64, 64))
+            timings = {}
+            for m in ("compute", "scatter"):
+                best = float("inf")
+                for _ in range(3):
+                    t = time.perf_counter()
+                    self.visibility_histogram(vol, tf, cam, bins=64, slices=48, method=m)
+                    best = min(best, time.perf_counter() - t)
+                timings[m] = best
+            self.calibration = timings
+            self._auto = min(timings, key=timings.get)
+            self.invalidate()
+        return self._auto
+
     @_current
     def visibility_histogram(self, volume, tf, camera, *, bins=256, slices=256,
                              interpolation="linear", opacity_unit=None, method="auto"):
@@ -672,7 +708,7 @@ class Renderer:
             float64). ``"gather"``: per-tile local histograms reduced hierarchically.
             ``"compute"``: one compute pass per pixel over all slices, accumulating per
             workgroup in shared memory as 96-bit fixed point (exact to 2⁻⁴⁸ pixel per sample
-            and deterministic). ``"auto"``: the fastest exact method here (``"compute"``).
+            and deterministic). ``"auto"``: the fastest method here, see :meth:`auto_method`.
 
         Returns
         -------
@@ -681,10 +717,10 @@ class Renderer:
         """
         if method not in HISTOGRAM_METHODS:
             raise ValueError(f"method must be one of {HISTOGRAM_METHODS}, got {method!r}")
+        if method == "auto":
+            method = self.auto_method()
         bins, plan, a, ext, defines = self._prepare(volume, tf, camera, bins, slices,
                                                     interpolation, opacity_unit)
-        if method == "auto":
-            method = "compute"
         t0 = time.perf_counter()
         if method == "compute":
             vh = self._compute(volume, plan, bins, ext, defines, histogram=True)["vh"]
