@@ -67,6 +67,49 @@ def _fixed_to_float(words):
     return w[:, 2] * 2.0 ** 16 + w[:, 1] * 2.0 ** -16 + w[:, 0] * _FIXED_SCALE
 
 
+def _rebase_on_upload(volume):
+    """Whether ``volume`` goes to the GPU as float32 ``(v − lo)·2^k`` rather than as its own values.
+
+    So it does when float32 arithmetic on the raw values would lose them: dtypes without a texture
+    format (float64, 64-bit integers), float32 data whose range is wider than 2^100 or narrower
+    than 2^-100, and 32-bit integers beyond 2^24 (where float32 stops holding every integer).
+    """
+    dt = volume.data.dtype
+    if dt not in _TEX_FORMAT:
+        return True
+    lo, hi = volume.value_range
+    if dt == np.float32:
+        return not 2.0 ** -100 <= hi - lo <= 2.0 ** 100
+    if dt.itemsize == 4:
+        return max(abs(v) for v in (*volume.data_range, lo, hi)) > 2.0 ** 24
+    return False
+
+
+def _rebased_float32(volume):
+    """float32 ``(v − lo)·2^k`` with ``2^k`` the power of two nearest below ``1/(hi − lo)``, ±inf
+    voxels first set to ``hi``/``lo`` (DESIGN §2), NaN kept; and the range ``(0, (hi − lo)·2^k)``
+    the shaders use for it. Scaling by a power of two is exact, so integer values on a bin edge
+    stay on it."""
+    lo, hi = volume.value_range
+    span = hi - lo
+    if not math.isfinite(span):
+        raise ValueError(f"value_range {volume.value_range} is wider than a float64 can hold")
+    scale = 2.0 ** -math.floor(math.log2(span))
+    data = volume.data
+    out = np.empty(data.shape, np.float32)
+    step = max(1, (1 << 21) // max(1, data.shape[1] * data.shape[2]))
+    with np.errstate(over="ignore", invalid="ignore"):
+        for z0 in range(0, data.shape[0], step):
+            v = data[z0:z0 + step].astype(np.float64)
+            if volume.has_nonfinite:
+                v[np.isposinf(v)] = hi
+                v[np.isneginf(v)] = lo
+            v = (v - lo) * scale
+            np.clip(v, -2.0 ** 100, 2.0 ** 100, out=v)
+            out[z0:z0 + step] = v
+    return out, (0.0, span * scale)
+
+
 class Renderer:
     """A headless OpenGL renderer for volumes and visibility histograms.
 
@@ -111,6 +154,7 @@ class Renderer:
         self._volume_key = None
         self._volume_tex = None
         self._volume_kind = None
+        self._volume_range = None  # the range the shaders use for a rebased upload
         self._gradient_tex = None
         self._gradient_key = None
         self._tables = {}
@@ -197,8 +241,9 @@ class Renderer:
         return prog
 
     def _upload_volume(self, volume):
+        rebase = _rebase_on_upload(volume)
         key = (id(volume), volume.data.__array_interface__["data"][0], volume.data.shape,
-               volume.data.dtype.str)
+               volume.data.dtype.str, volume.value_range if rebase else None)
         if self._volume_key == key and self._volume_ref is not None and self._volume_ref() is volume:
             return
         data = volume.data
@@ -208,10 +253,11 @@ class Renderer:
             raise ValueError(f"volume of {nx}x{ny}x{nz} voxels (x, y, z) exceeds this driver's 3-D "
                              f"texture limit of {limit} per axis; downsample it first")
         fmt = _TEX_FORMAT.get(data.dtype)
-        if fmt is None:
-            if data.dtype.kind not in "uif":
-                raise TypeError(f"cannot upload volume data of dtype {data.dtype}")
-            data = data.astype(np.float32)  # float64 / 64-bit ints: float32 on the GPU
+        if fmt is None and data.dtype.kind not in "uif":
+            raise TypeError(f"cannot upload volume data of dtype {data.dtype}")
+        volume_range = None
+        if rebase:  # float64, 64-bit ints, extreme ranges: float32 (v - lo)·2^k on the GPU
+            data, volume_range = _rebased_float32(volume)
             fmt = _TEX_FORMAT[np.dtype(np.float32)]
         if self._volume_tex is not None:
             self._volume_tex.release()
@@ -226,6 +272,7 @@ class Renderer:
         tex.repeat_x = tex.repeat_y = tex.repeat_z = False
         self._volume_tex = tex
         self._volume_kind = fmt[1]
+        self._volume_range = volume_range
         self._volume_key = key
         self._volume_ref = weakref.ref(volume)
 
@@ -298,7 +345,7 @@ class Renderer:
         else:
             hh = cam.height / 2.0
             hw = hh * cam.aspect
-        lo, hi = volume.value_range
+        lo, hi = volume.value_range if self._volume_range is None else self._volume_range
         values = {
             "u_size": (w, h),
             "u_dims": tuple(int(v) for v in volume.dims),
