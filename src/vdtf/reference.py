@@ -47,17 +47,19 @@ def _interpolate(volume, c, interpolation, field=None):
     """Values at voxel coordinates ``c`` ``(M, 3)`` ordered (x, y, z), float64.
 
     ``field`` is an array shaped like the data (optionally with a trailing component axis)
-    sampled with the same weights; by default the raw data (with ±inf replaced by the ends of
-    the value range).
+    sampled with the same weights; by default the data relative to the low end of the value
+    range, ``v − lo`` (with ±inf replaced by the ends of the range), which keeps the
+    interpolation precise for data far from zero.
     """
     data = volume.data if field is None else field
+    lo = volume.value_range[0]
     nz, ny, nx = data.shape[:3]
     flat = data.reshape((nz * ny * nx,) + data.shape[3:])
     n = np.array([nx, ny, nz])
 
     def g(index):
         v = flat[index].astype(np.float64)
-        return _finite_ends(volume, v) if field is None else v
+        return _finite_ends(volume, v) - lo if field is None else v
 
     if interpolation == "nearest":
         i = np.minimum(np.floor(c + 0.5).astype(np.int64), n - 1)
@@ -170,7 +172,7 @@ def samples(volume, plan, bins, interpolation="linear", *, geometry=False):
         # (v − lo)·N/(hi − lo), multiplied first: a value on a bin edge (integer data) stays
         # exactly on it, so it lands in the upper bin as the convention says
         with np.errstate(over="ignore", invalid="ignore"):
-            x = np.clip((v[ok] - lo_v) * bins / span, 0.0, bins)
+            x = np.clip(v[ok] * bins / span, 0.0, bins)  # v is already v − lo
         b = np.minimum(np.floor(x).astype(np.int64), bins - 1)
         if geometry:
             yield keep[sel], b, ratio[sel], c[ok], d[sel]
