@@ -18,7 +18,9 @@ uniform sampler3D u_volume;
 
 uniform ivec2 u_size;        // image width, height in pixels
 uniform ivec3 u_dims;        // nx, ny, nz
-uniform vec3 u_eye;          // eye position in voxel coordinates
+uniform vec3 u_p0;           // voxel coordinates where the view axis meets the first plane
+                             // (depth d0): depths below are measured from there, so a far
+                             // eye costs no float32 digits
 uniform vec3 u_fwd;          // view direction (world, unit)
 uniform vec3 u_right_h;      // right (world) times the half width: tan(fov/2)*aspect or height*aspect/2
 uniform vec3 u_up_h;         // up (world) times the half height: tan(fov/2) or height/2
@@ -35,7 +37,7 @@ uniform sampler2D u_ext;     // (bins x 1) R32F: extinction per opacity unit, -l
 
 struct Ray {
     vec3 dir;     // unit direction (world)
-    vec3 a;       // voxel coordinates at depth 0
+    vec3 a;       // voxel coordinates at depth d0 (z = 0 below)
     vec3 g;       // voxel coordinates per unit depth
     float ratio;  // step along the ray / opacity unit = ds / (u cos theta)
     float zlo;    // conservative depth interval inside the box
@@ -51,12 +53,12 @@ Ray make_ray(vec2 pixel_centre) {
         // the ray's length per unit depth is |d| = 1/cos(theta).
         vec3 d = u_fwd + ndc.x * u_right_h + ndc.y * u_up_h;
         r.dir = normalize(d);
-        r.a = u_eye;
+        r.a = u_p0 + u_d0 * (ndc.x * u_right_h + ndc.y * u_up_h) * u_inv_spacing;
         r.g = d * u_inv_spacing;
         r.ratio = u_ds_over_u * length(d);
     } else {
         r.dir = u_fwd;
-        r.a = u_eye + (ndc.x * u_right_h + ndc.y * u_up_h) * u_inv_spacing;
+        r.a = u_p0 + (ndc.x * u_right_h + ndc.y * u_up_h) * u_inv_spacing;
         r.g = u_fwd * u_inv_spacing;
         r.ratio = u_ds_over_u;
     }
@@ -82,15 +84,16 @@ Ray make_ray(vec2 pixel_centre) {
 // exact inside test in classify() decides).
 ivec2 slice_range(Ray r) {
     if (r.zhi < r.zlo) return ivec2(0, -1);
-    float f0 = (r.zlo - u_d0) / u_ds - 0.5;
-    float f1 = (r.zhi - u_d0) / u_ds - 0.5;
+    float f0 = r.zlo / u_ds - 0.5;
+    float f1 = r.zhi / u_ds - 0.5;
     int k0 = int(max(floor(f0) - 1.0, 0.0));
     int k1 = int(min(ceil(f1) + 1.0, float(u_slices - 1)));
     return ivec2(k0, k1);
 }
 
+// Depth of plane k, measured from the first plane (d0).
 float depth_of_slice(int k) {
-    return u_d0 + (float(k) + 0.5) * u_ds;
+    return (float(k) + 0.5) * u_ds;
 }
 
 // A voxel's value relative to the low end of the range, v - lo: interpolating these instead

@@ -349,7 +349,7 @@ class Renderer:
         values = {
             "u_size": (w, h),
             "u_dims": tuple(int(v) for v in volume.dims),
-            "u_eye": tuple((cam.eye - origin) / spacing),
+            "u_p0": tuple((cam.eye + plan.d0 * cam.forward - origin) / spacing),
             "u_fwd": tuple(cam.forward),
             "u_right_h": tuple(cam.right * hw),
             "u_up_h": tuple(cam.up * hh),
