@@ -44,6 +44,7 @@ _SHARED_HIST_MAX_BINS = 2048
 _SHARED_GRAD_MAX_BINS = 4096
 _FIXED_SCALE = 2.0 ** -48
 _NEAREST = 0x2600  # GL_NEAREST
+_SQUARE = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 
 
 def _current(method):
@@ -499,10 +500,9 @@ class Renderer:
                 x = x / hw
                 y = y / hh
             p = np.column_stack([x, y])
-            c = p.mean(axis=0)
-            rel = p - c
-            n = np.linalg.norm(rel / margin, axis=1, keepdims=True)
-            p = p + rel / np.maximum(n, 1e-12) * 1.0 + np.sign(rel) * margin
+            # grow by the margin on every side (the Minkowski sum with a square), so the polygon
+            # covers every pixel whose ray meets the box on this plane, however thin the cut
+            p = (p[:, None, :] + _SQUARE[None] * margin).reshape(-1, 2)
             polys.append(p)
         return polys
 
