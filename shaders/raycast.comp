@@ -3,7 +3,8 @@
 // slice renderer, front to back (identical samples, identical arithmetic).
 //
 // Defines: BINS (histogram size, compile-time for shared memory), and any of
-//   HISTOGRAM  visibility histogram, exact 96-bit fixed point (2^-48 pixel units), deterministic
+//   HISTOGRAM  visibility histogram, exact 96-bit fixed point (2^-(48+k) pixel units, k >= 0
+//              from an upper bound on any pixel's total), deterministic
 //   COLOR      premultiplied colour + alpha per pixel
 //   WEIGHTS    per pixel (sum_k I[b_k] c_k, sum_k c_k) for the adjoint pass
 //   ADJOINT    scatter dL/dtau_k * dtau_k/dA[b_k] into per-workgroup float histograms
@@ -54,8 +55,10 @@ void global_add(int b, uint lo, uint hi) {
     }
 }
 
+uniform float u_fixed_scale;  // 2^(48 + k): k > 0 for faint volumes (see _fixed_shift)
+
 void hist_add(int b, float c) {
-    float x = c * 281474976710656.0;              // 2^48
+    float x = c * u_fixed_scale;
     float xh = floor(x * (1.0 / 4294967296.0));
     uint hi = uint(xh);
     uint lo = uint(x - xh * 4294967296.0 + 0.5);

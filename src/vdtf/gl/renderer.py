@@ -68,6 +68,27 @@ def _fixed_to_float(words):
     return w[:, 2] * 2.0 ** 16 + w[:, 1] * 2.0 ** -16 + w[:, 0] * _FIXED_SCALE
 
 
+def _fixed_shift(plan, ext):
+    """The ``k`` of the compute histogram's fixed-point unit ``2^-(48+k)`` pixel.
+
+    The largest ``k <= 60`` with ``2^k·B <= 1``, where ``B`` bounds any pixel's summed
+    visibility (``slices`` times the largest sample alpha, at most 1): faint volumes keep their
+    digits (a unit of ``2^-48`` loses samples below ``2^-49``), and no sum can overflow, since the
+    words then hold ``2^k·B <= 1`` pixel per pixel as they do for ``k = 0``.
+    """
+    cam = plan.camera
+    stretch = 1.0  # the longest step, ds/cos: 1 for orthographic, the image corner's ray
+    if cam.projection == "perspective":
+        t = math.tan(math.radians(cam.fov) / 2.0)
+        stretch = math.sqrt(1.0 + t * t * (1.0 + cam.aspect ** 2))
+    with np.errstate(invalid="ignore", over="ignore"):
+        e = float(np.max(ext)) * (plan.ds / plan.unit) * stretch
+    bound = min(1.0, plan.slices * -math.expm1(-e)) if e == e else 1.0
+    if not bound > 0.0:
+        return 60
+    return int(min(60, max(0, math.floor(-math.log2(bound)))))
+
+
 def _rebase_on_upload(volume):
     """Whether ``volume`` goes to the GPU as float32 ``(v − lo)·2^k`` rather than as its own values.
 
@@ -415,6 +436,8 @@ class Renderer:
             hist = self._buffer("hist", 12 * bins)
             hist.clear()
             hist.bind_to_storage_buffer(0)
+            shift = _fixed_shift(plan, ext)
+            prog["u_fixed_scale"].value = 2.0 ** (48 + shift)
         if color is not None:
             img = self._buffer("image", 16 * w * h)
             img.bind_to_storage_buffer(1)
@@ -441,7 +464,8 @@ class Renderer:
             prog.run(gx, gy, 1)
         if histogram:
             words = np.frombuffer(hist.read(size=12 * bins), dtype=np.uint32)
-            out["vh"] = _fixed_to_float(words) if not plan.empty else np.zeros(bins)
+            out["vh"] = _fixed_to_float(words) * 2.0 ** -shift if not plan.empty \
+                else np.zeros(bins)
         if color is not None:
             rgba = np.frombuffer(img.read(size=16 * w * h), dtype=np.float32)
             out["image"] = self._image_from_rows(rgba, w, h, 4) if not plan.empty \
