@@ -45,6 +45,7 @@ _SHARED_GRAD_MAX_BINS = 4096
 _FIXED_SCALE = 2.0 ** -48
 _NEAREST = 0x2600  # GL_NEAREST
 _SQUARE = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+_MAX_CACHED = 24  # programs, tables and targets kept per renderer (least recently used go)
 
 
 def _current(method):
@@ -253,14 +254,36 @@ class Renderer:
     # ------------------------------------------------------------------ GL resources
     def _program(self, vertex, fragment=None, **defines):
         key = (vertex, fragment, tuple(sorted(defines.items())))
-        prog = self._programs.get(key)
+        prog = self._programs.pop(key, None)
         if prog is None:
             if vertex.endswith(".comp"):
                 prog = compile_compute(self.ctx, vertex, defines=defines)
             else:
                 prog = compile_program(self.ctx, vertex, fragment, defines=defines)
-            self._programs[key] = prog
+        self._programs[key] = prog
+        self._evict(self._programs)
         return prog
+
+    def _evict(self, cache):
+        """Release the least recently used entries of ``cache`` beyond :data:`_MAX_CACHED`.
+
+        Programs (one per ``bins``, the compute shader's shared arrays being sized at compile
+        time), tables and targets (per ``bins`` and image size) would otherwise pile up with
+        every new ``bins`` or image size. A program's vertex arrays go with it.
+        """
+        if len(cache) <= _MAX_CACHED:
+            return
+        self._default_fbo.use()  # never leave a framebuffer about to be released bound
+        while len(cache) > _MAX_CACHED:
+            old = cache.pop(next(iter(cache)))
+            for obj in old if isinstance(old, tuple) else (old,):
+                if obj is None:
+                    continue
+                ident = id(obj)
+                for vkey in [k for k in self._poly_vao
+                             if k == ident or (isinstance(k, tuple) and k[-1] == ident)]:
+                    self._poly_vao.pop(vkey).release()
+                obj.release()
 
     def _upload_volume(self, volume):
         rebase = _rebase_on_upload(volume)
@@ -321,11 +344,12 @@ class Renderer:
         values = np.ascontiguousarray(values, dtype=np.float32)
         n = values.shape[0]
         key = (name, n, components)
-        tex = self._tables.get(key)
+        tex = self._tables.pop(key, None)
         if tex is None:
             tex = self.ctx.texture((n, 1), components, dtype="f4")
             tex.filter = (_NEAREST, _NEAREST)
-            self._tables[key] = tex
+        self._tables[key] = tex
+        self._evict(self._tables)
         tex.write(values.tobytes())
         return tex
 
@@ -551,7 +575,7 @@ class Renderer:
         return np.array(lower[:-1] + upper[:-1])
 
     def _target(self, key, size, components, dtype="f4"):
-        tgt = self._targets.get(key)
+        tgt = self._targets.pop(key, None)
         if tgt is None or tgt[0].size != size:
             if tgt is not None:
                 for o in tgt:
@@ -560,14 +584,15 @@ class Renderer:
             tex.filter = (_NEAREST, _NEAREST)
             fbo = self.ctx.framebuffer(color_attachments=[tex])
             tgt = (tex, fbo)
-            self._targets[key] = tgt
+        self._targets[key] = tgt
+        self._evict(self._targets)
         return tgt
 
     def _pingpong(self, size, color, samples):
         """Two transmittance (or colour) textures with their framebuffers, and optionally the
         per-slice sample texture: ``(t0, t1, samples, fb0, fb1, samples_fb)``."""
         key = ("pingpong", size, color, samples)
-        objs = self._targets.get(key)
+        objs = self._targets.pop(key, None)
         if objs is None:
             comps = 4 if color else 1
             t0, t1 = (self.ctx.texture(size, comps, dtype="f4") for _ in range(2))
@@ -580,7 +605,8 @@ class Renderer:
             fb1 = self.ctx.framebuffer(color_attachments=[t1] + extra)
             sfb = self.ctx.framebuffer(color_attachments=[st]) if st is not None else None
             objs = (t0, t1, st, fb0, fb1, sfb)
-            self._targets[key] = objs
+        self._targets[key] = objs
+        self._evict(self._targets)
         return objs
 
     def _fullscreen_vao(self, prog):
