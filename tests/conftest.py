@@ -40,7 +40,7 @@ def pytest_sessionstart(session):
 def pytest_collection_modifyitems(config, items):
     for item in items:
         names = getattr(item, "fixturenames", ())
-        if "renderer" in names or "gl_context" in names or "_gl_session_context" in names:
+        if "renderer" in names or "gl_context" in names or "_gl_session" in names:
             item.add_marker(pytest.mark.gl)
 
 
@@ -54,48 +54,69 @@ def pytest_runtest_makereport(item, call):
                            f"{report.longrepr}")
 
 
-@pytest.fixture(scope="session")
-def _gl_session_context():
-    from vdtf.gl import GLUnavailableError, create_context
+class _GLSession:
+    """One context and renderer for the whole run, rebuilt if another EGL user in the process
+    (VTK's off-screen plotter in the interop tests) has broken them."""
 
-    try:
-        ctx = create_context()
-    except GLUnavailableError as exc:
-        if REQUIRE_GL:
-            pytest.fail(f"VDTF_REQUIRE_GL is set but no OpenGL context can be created: {exc}")
-        pytest.skip(f"no OpenGL context: {exc}")
-    yield ctx
-    ctx.release()
+    def __init__(self):
+        self.ctx = None
+        self.renderer = None
+        self.handle = None
+
+    def get(self):
+        from vdtf.gl import GLUnavailableError, create_context
+        from vdtf.gl.context import current_egl_context
+
+        if self.ctx is not None:
+            self.ctx.__enter__()
+            if self.handle is None or current_egl_context() == self.handle:
+                return self
+        try:
+            self.ctx = create_context()
+        except GLUnavailableError as exc:
+            if REQUIRE_GL:
+                pytest.fail(f"VDTF_REQUIRE_GL is set but no OpenGL context can be created: {exc}")
+            pytest.skip(f"no OpenGL context: {exc}")
+        self.ctx.__enter__()
+        self.handle = current_egl_context() or None
+        self.renderer = vdtf.Renderer(context=self.ctx)
+        if self.handle is not None and current_egl_context() != self.handle:
+            pytest.fail("a new OpenGL context could not be made current")
+        self.ctx.error  # a context made while VTK's is alive may start with a stale error flag
+        return self
+
+
+@pytest.fixture(scope="session")
+def _gl_session():
+    session = _GLSession()
+    yield session
+    if session.renderer is not None:
+        session.renderer.release()
+
+
+def _checked(ctx):
+    assert ctx.error == "GL_NO_ERROR", "a GL error was pending before the test"
 
 
 @pytest.fixture
-def gl_context(_gl_session_context):
+def gl_context(_gl_session):
     """The session's moderngl context, made current for the test, ``ctx.error`` checked."""
-    ctx = _gl_session_context
-    ctx.__enter__()  # make it current (other tests may have made their own contexts current)
-    assert ctx.error == "GL_NO_ERROR", "a GL error was pending before the test"
+    ctx = _gl_session.get().ctx
+    _checked(ctx)
     yield ctx
     ctx.__enter__()
     err = ctx.error
     assert err == "GL_NO_ERROR", f"the test left GL error {err}"
 
 
-@pytest.fixture(scope="session")
-def _session_renderer(_gl_session_context):
-    r = vdtf.Renderer(context=_gl_session_context)
-    yield r
-    r.release()
-
-
 @pytest.fixture
-def renderer(_session_renderer):
+def renderer(_gl_session):
     """The session's renderer, with ``ctx.error`` checked around the test."""
-    ctx = _session_renderer.ctx
-    ctx.__enter__()
-    assert ctx.error == "GL_NO_ERROR", "a GL error was pending before the test"
-    yield _session_renderer
-    ctx.__enter__()
-    err = ctx.error
+    session = _gl_session.get()
+    _checked(session.ctx)
+    yield session.renderer
+    session.ctx.__enter__()
+    err = session.ctx.error
     assert err == "GL_NO_ERROR", f"the test left GL error {err}"
 
 

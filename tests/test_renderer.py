@@ -249,3 +249,25 @@ def test_auto_runs_the_fastest_measured_method(renderer):
     timings = renderer.calibration
     assert set(timings) == {"compute", "scatter"}
     assert vh.method == min(timings, key=timings.get) == renderer.auto_method()
+
+
+def test_survives_a_pyvista_plotter_in_the_same_process():
+    # VTK's off-screen EGL window tears down the EGL display that our context lives on; a
+    # renderer that owns its context must notice (never read another context's objects) and go on
+    import warnings
+
+    import pyvista as pv
+
+    vol = vdtf.datasets.shells(16)
+    cam = vdtf.Camera.orbit(size=(16, 16))
+    with vdtf.Renderer() as r:
+        before = r.visibility_histogram(vol, TF, cam, bins=16, slices=16)
+        pl = pv.Plotter(off_screen=True, window_size=(32, 32))
+        pl.add_mesh(pv.Sphere())
+        pl.screenshot()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            during = r.visibility_histogram(vol, TF, cam, bins=16, slices=16)
+        pl.close()
+        np.testing.assert_array_equal(during.values, before.values)
+        assert any("context was lost" in str(w.message) for w in caught)

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-__all__ = ["create_context", "GLUnavailableError", "REQUIRED_VERSION"]
+import ctypes
+import ctypes.util
+
+__all__ = ["create_context", "GLUnavailableError", "REQUIRED_VERSION", "current_egl_context"]
 
 #: Compute shaders and SSBOs need OpenGL 4.3 core.
 REQUIRED_VERSION = 430
@@ -57,3 +60,24 @@ def create_context(*, backend="egl", require=REQUIRED_VERSION, **kwargs):
         raise GLUnavailableError(f"could not create an OpenGL context with backend={backend!r}: "
                                  f"{exc}. " + _HINT.format(need=require / 100)) from exc
     return ctx
+
+
+_EGL = []
+
+
+def current_egl_context():
+    """The handle of the EGL context current on this thread (0 if none), or ``None`` when
+    libEGL cannot be loaded. Used to check that a context really became current: glcontext
+    ignores a failed ``eglMakeCurrent``."""
+    if not _EGL:
+        try:
+            lib = ctypes.CDLL(ctypes.util.find_library("EGL") or "libEGL.so.1")
+            lib.eglGetCurrentContext.restype = ctypes.c_void_p
+            lib.eglGetCurrentContext.argtypes = []
+            _EGL.append(lib)
+        except OSError:
+            _EGL.append(None)
+    lib = _EGL[0]
+    if lib is None:
+        return None
+    return lib.eglGetCurrentContext() or 0

@@ -13,6 +13,7 @@ from __future__ import annotations
 import functools
 import math
 import time
+import warnings
 import weakref
 
 import numpy as np
@@ -22,7 +23,7 @@ from ..reference import OPACITY_CLAMP, VisibilityGradient, _weights_table
 from ..sampling import (check_bins, check_interpolation, extinction, opacity_table,
                         plan_slices, resolve_colormap)
 from ..volume import Volume
-from .context import create_context
+from .context import GLUnavailableError, create_context, current_egl_context
 from .shaders import compute as compile_compute
 from .shaders import program as compile_program
 
@@ -55,7 +56,7 @@ def _current(method):
     @functools.wraps(method)
     def wrapper(self, *args, **kwargs):
         self._check_alive()
-        self.ctx.__enter__()
+        self._make_current()
         # moderngl rebinds "the current framebuffer" after creating one: make sure that is
         # not a framebuffer some other renderer on this context has released
         self._default_fbo.use()
@@ -185,7 +186,10 @@ class Renderer:
         self._targets = {}
         self._poly_vbo = None
         self._poly_vao = {}
+        self.ctx.__enter__()
         self._default_fbo = self.ctx.detect_framebuffer(0)
+        # the EGL handle of our context, to check later that it really is current
+        self._egl_handle = current_egl_context() or None
         limits = self.ctx.info
         self.max_3d_texture_size = int(limits.get("GL_MAX_3D_TEXTURE_SIZE", 2048))
         self.max_texture_size = int(limits.get("GL_MAX_TEXTURE_SIZE", 8192))
@@ -238,6 +242,38 @@ class Renderer:
             self.release()
         except Exception:
             pass
+
+    def _make_current(self):
+        """Make the context current and check that it still works.
+
+        Another EGL user in the same process can break it: VTK's off-screen render window
+        (pyvista) terminates the shared EGL display. A renderer that owns its context then
+        starts over on a new one (its GL objects were lost with the old); one given a context
+        raises :class:`~vdtf.gl.GLUnavailableError`.
+        """
+        self.ctx.__enter__()
+        if self._egl_handle is None or current_egl_context() == self._egl_handle:
+            return
+        if not self._own_context:
+            raise GLUnavailableError(
+                "the OpenGL context given to this Renderer no longer works: another EGL user in "
+                "this process (e.g. a pyvista/VTK off-screen plotter) has torn down the EGL "
+                "display. Create a new context, let vdtf.Renderer() own its context, or run "
+                "pyvista rendering in a separate process.")
+        warnings.warn("vdtf.Renderer: the OpenGL context was lost (another EGL user in this "
+                      "process, such as a pyvista off-screen plotter, tore down the EGL "
+                      "display); continuing on a new context", RuntimeWarning, stacklevel=3)
+        self._programs.clear()
+        self._tables.clear()
+        self._buffers.clear()
+        self._targets.clear()
+        self._poly_vao.clear()
+        self._poly_vbo = None
+        self._volume_tex = self._gradient_tex = None
+        self._volume_key = self._gradient_key = None
+        self.ctx = create_context()
+        self._default_fbo = self.ctx.detect_framebuffer(0)
+        self._egl_handle = current_egl_context() or None
 
     def _check_alive(self):
         if self._released:
