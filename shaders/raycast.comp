@@ -6,8 +6,10 @@
 //   HISTOGRAM  visibility histogram, exact 96-bit fixed point (2^-(48+k) pixel units, k >= 0
 //              from an upper bound on any pixel's total), deterministic
 //   COLOR      premultiplied colour + alpha per pixel
-//   WEIGHTS    per pixel (sum_k I[b_k] c_k, sum_k c_k) for the adjoint pass
-//   ADJOINT    scatter dL/dtau_k * dtau_k/dA[b_k] into per-workgroup float histograms
+//   WEIGHTS    per pixel (sum of the finite optical depths e_k, index of the last sample) for
+//              the adjoint pass
+//   ADJOINT    walk back to front, scatter dL/dtau_k * dtau_k/dA[b_k] into per-workgroup float
+//              histograms
 //   BARE       composite only, write the transmittance (the benchmark's lower bound)
 //   SHARED_HIST accumulate the histogram per workgroup in shared memory, then flush
 //   SHARED_GRAD accumulate the gradient per workgroup in shared memory, one copy per workgroup
@@ -32,17 +34,20 @@ uniform sampler2D u_colors;   // (bins x 1) RGBA32F colour table
 layout(std430, binding = 1) buffer Trans { float g_trans[]; };
 #endif
 #if defined(WEIGHTS) || defined(ADJOINT)
-layout(std430, binding = 2) buffer PixelSums { vec2 g_sums[]; };  // (sum I c, sum c)
-uniform sampler2D u_weights;  // (bins x 1): I[b] (WEIGHTS) or w[b] (ADJOINT)
+layout(std430, binding = 2) buffer PixelSums { vec2 g_sums[]; };  // (sum e, last k)
+uniform sampler2D u_weights;  // (bins x 1): w[b] (ADJOINT; unused by WEIGHTS)
 #endif
 #ifdef ADJOINT
 layout(std430, binding = 3) buffer Grad { float g_grad[]; };  // per-workgroup copies
 uniform sampler2D u_dtau;     // (bins x 1): 1 / (1 - min(A, clamp))
-uniform float u_ibar;         // normalized: mean importance; raw: 0
-uniform float u_inv_total;    // normalized: 1 / S; raw: 1
 #ifdef SHARED_GRAD
 shared float s_grad[BINS];
 #endif
+#endif
+#if defined(WEIGHTS) || defined(ADJOINT)
+// optical depths at least this large are opaque samples (A = 1: the table holds 3e38), kept out
+// of the per-pixel sum so that it stays exact enough to subtract from
+const float OPAQUE_DEPTH = 1e30;
 #endif
 
 #ifdef HISTOGRAM
@@ -92,14 +97,8 @@ void main() {
     vec3 rgb = vec3(0.0);
 #endif
 #ifdef WEIGHTS
-    float lw = 0.0;
-#endif
-#ifdef ADJOINT
-    float big_l = 0.0, partial = 0.0;
-    if (in_image) {
-        vec2 s = g_sums[pix];
-        big_l = (s.x - u_ibar * s.y) * u_inv_total;
-    }
+    float tau = 0.0;
+    int k_last = -1;
 #endif
 #ifdef HISTOGRAM
     int run_bin = -1, run_len = 0;
@@ -108,16 +107,41 @@ void main() {
     if (in_image) {
         Ray r = make_ray(vec2(px) + 0.5);
         ivec2 kr = slice_range(r);
+#ifdef ADJOINT
+        // Back to front, so that nothing cancels (DESIGN §4 rewritten): with R the weighted
+        // visibility of the samples behind k as if they started at T = 1,
+        //   R_k = w_k a_k + (1 - a_k) R_{k+1},   dL/dtau_k = T_{k+1} (w_k - R_{k+1}),
+        // which equals w_k T_{k+1} - (L - P_k) without subtracting two nearly equal sums (that
+        // left float32 noise as large as the result where T_{k+1} is tiny, i.e. opacities near
+        // 1). T_{k+1} = exp(-sum of e in front of k) exp(-e_k), from the forward pass's total.
+        vec2 fwd = g_sums[pix];
+        float tau_front = fwd.x;
+        float R = 0.0;
+        for (int k = int(fwd.y); k >= kr.x; --k) {
+            int b;
+            vec3 pos;
+            if (!classify(r, depth_of_slice(k), b, pos)) continue;
+            float e = optical_depth(b, r.ratio);
+            if (e < OPAQUE_DEPTH) tau_front -= e;
+            float t_next = exp(-max(tau_front, 0.0)) * exp(-e);
+            float wk = texelFetch(u_weights, ivec2(b, 0), 0).r;
+            float g_tau = t_next * (wk - R);
+            float a = alpha_of(e);
+            R = wk * a + (1.0 - a) * R;
+            float g = g_tau * r.ratio * texelFetch(u_dtau, ivec2(b, 0), 0).r;
+#ifdef SHARED_GRAD
+            if (g != 0.0) atomicAdd(s_grad[b], g);
+#else
+            if (g != 0.0) atomicAdd(g_grad[b], g);
+#endif
+        }
+#else
         for (int k = kr.x; k <= kr.y; ++k) {
             int b;
             vec3 pos;
             if (!classify(r, depth_of_slice(k), b, pos)) continue;
             float e = optical_depth(b, r.ratio);
             float c = T * alpha_of(e);
-#ifdef ADJOINT
-            float wk = texelFetch(u_weights, ivec2(b, 0), 0).r;
-            partial += wk * c;
-#endif
             T *= exp(-e);
             alpha += c;
 #ifdef HISTOGRAM
@@ -143,19 +167,12 @@ void main() {
 #endif
 #endif
 #ifdef WEIGHTS
-            lw += texelFetch(u_weights, ivec2(b, 0), 0).r * c;
-#endif
-#ifdef ADJOINT
-            float g_tau = wk * T - (big_l - partial);
-            float g = g_tau * r.ratio * texelFetch(u_dtau, ivec2(b, 0), 0).r;
-#ifdef SHARED_GRAD
-            if (g != 0.0) atomicAdd(s_grad[b], g);
-#else
-            if (g != 0.0) atomicAdd(g_grad[b], g);
-#endif
+            if (e < OPAQUE_DEPTH) tau += e;
+            k_last = k;
 #endif
             if (T == 0.0) break;   // exact: nothing behind an opaque sample contributes
         }
+#endif
 #ifdef HISTOGRAM
         if (run_bin >= 0) hist_add(run_bin, run_c);
 #endif
@@ -166,7 +183,7 @@ void main() {
         g_trans[pix] = T;
 #endif
 #ifdef WEIGHTS
-        g_sums[pix] = vec2(lw, alpha);
+        g_sums[pix] = vec2(tau, float(k_last));
 #endif
     }
 #if (defined(HISTOGRAM) && defined(SHARED_HIST)) || defined(SHARED_GRAD)

@@ -215,3 +215,20 @@ def test_show_image_and_side_by_side(scene):
     np.testing.assert_allclose(fig.axes[0].images[0].get_array(), plot.composite(img))
     assert fig.axes[1].opacity_axis is fig.axes[2]
     assert plot.figure_png(fig)[:4] == b"\x89PNG"
+
+
+def test_plot_panels_grid(scene):
+    *_, vh, img = scene
+    panels = [{"image": img, "vh": vh, "title": "a"}, {"image": img, "vh": vh, "title": "b",
+                                                       "target": vdtf.Box(0.2, 0.4, 0.5)},
+              {"image": img, "vh": vh}]
+    fig = plot.plot_panels(panels, ncols=2, fig=plot.figure(), title="grid")
+    assert len(fig.axes) == 9                        # 3 panels × (image, VH, opacity twin)
+    assert [sf._suptitle.get_text() for sf in fig.subfigs[:2]] == ["a", "b"]
+    assert fig.get_size_inches().tolist() == [16.0, 6.4]   # 2×2 panels of 8×3 in + title
+    with pytest.raises(ValueError, match="at least one panel"):
+        plot.plot_panels([], fig=plot.figure())
+    with pytest.raises(ValueError, match=r"panels\[0\] must be a dict with 'image' and 'vh'"):
+        plot.plot_panels([{"image": img}], fig=plot.figure())
+    with pytest.raises(ValueError, match="unknown keys"):
+        plot.plot_panels([{"image": img, "vh": vh, "colour": "red"}], fig=plot.figure())

@@ -15,6 +15,8 @@ plot_convergence
     Energy against iteration and against wall time, from :func:`vdtf.optimize`'s history.
 plot_image_and_histogram
     A rendered image and its visibility histogram side by side.
+plot_panels
+    Several image + VH pairs in a grid (the paper's multi-part figures).
 show_image
     Show a premultiplied RGBA image composited over a background colour.
 save_png
@@ -43,6 +45,7 @@ __all__ = [
     "plot_convergence",
     "plot_histogram",
     "plot_image_and_histogram",
+    "plot_panels",
     "png_bytes",
     "save_png",
     "show_image",
@@ -703,11 +706,91 @@ def plot_image_and_histogram(image, vh, tf=None, *, fig=None, target=None, title
     elif fig.get_layout_engine() is None:
         fig.set_size_inches(*figsize)
         fig.set_layout_engine("constrained")
-    grid = fig.add_gridspec(1, 2, width_ratios=(1.0, 1.6))
-    iax = fig.add_subplot(grid[0, 0])
-    hax = fig.add_subplot(grid[0, 1])
+    _panel(fig, image, vh, tf=tf, target=target, image_title=image_title, title=title,
+           background=background, data_histogram=data_histogram)
+    return fig
+
+
+def _panel(fig, image, vh, *, tf=None, target=None, image_title=None, title=None,
+           background=DEFAULT_BACKGROUND, data_histogram=True, legend=True):
+    """Image and VH side by side in ``fig`` (a Figure or SubFigure), ``title`` above both."""
+    iax, hax = fig.subplots(1, 2, gridspec_kw={"width_ratios": (1.0, 1.6)})
     show_image(image, ax=iax, background=background, title=image_title)
-    plot_histogram(vh, ax=hax, tf=tf, data_histogram=data_histogram, target=target)
+    plot_histogram(vh, ax=hax, tf=tf, data_histogram=data_histogram, target=target,
+                   legend=legend)
+    if title:
+        fig.suptitle(title)
+    return iax, hax
+
+
+def plot_panels(panels, *, ncols=1, fig=None, title=None, background=DEFAULT_BACKGROUND,
+                panel_size=(8.0, 3.0)):
+    """Several image + VH pairs in a grid, like the paper's multi-part figures.
+
+    Parameters
+    ----------
+    panels : sequence of dict
+        One per panel, with keys ``image`` and ``vh`` (required) and optionally ``tf``,
+        ``target``, ``title`` (above the VH), ``image_title`` and ``data_histogram`` (as for
+        :func:`plot_image_and_histogram`).
+    ncols : int, optional
+        Panels per row.
+    fig : matplotlib.figure.Figure, optional
+        An empty figure; default a new pyplot figure.
+    title : str, optional
+        Figure title.
+    background : colour, optional
+        Behind the images.
+    panel_size : (float, float), optional
+        Size of one panel in inches (the figure is sized to fit).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Axes in panel order: image, visibility, opacity twin for each panel.
+
+    Raises
+    ------
+    ValueError
+        If ``panels`` is empty, a panel lacks ``image`` or ``vh``, or ``ncols < 1``.
+
+    Examples
+    --------
+    >>> import numpy as np, vdtf
+    >>> vh = vdtf.VisibilityHistogram(np.ones(8), (0.0, 1.0))
+    >>> fig = plot_panels([{"image": np.zeros((4, 4, 4)), "vh": vh, "title": "a"}] * 2,
+    ...                   ncols=2, fig=figure())
+    >>> len(fig.axes)
+    6
+    """
+    panels = list(panels)
+    if not panels:
+        raise ValueError("panels must hold at least one panel, got none")
+    if isinstance(ncols, bool) or not isinstance(ncols, numbers.Integral) or ncols < 1:
+        raise ValueError(f"ncols must be an integer >= 1, got {ncols!r}")
+    nrows = -(-len(panels) // ncols)
+    ncols = min(ncols, len(panels))
+    size = (panel_size[0] * ncols, panel_size[1] * nrows + (0.4 if title else 0.0))
+    if fig is None:
+        fig = _pyplot().figure(figsize=size, layout="constrained")
+    else:
+        fig.set_size_inches(*size)
+        if fig.get_layout_engine() is None:
+            fig.set_layout_engine("constrained")
+    subfigs = fig.subfigures(nrows, ncols, squeeze=False)
+    allowed = {"image", "vh", "tf", "target", "title", "image_title", "data_histogram"}
+    for k, p in enumerate(panels):
+        if not isinstance(p, dict) or "image" not in p or "vh" not in p:
+            raise ValueError(f"panels[{k}] must be a dict with 'image' and 'vh', got "
+                             f"{type(p).__name__}" + (f" with keys {sorted(p)}"
+                                                      if isinstance(p, dict) else ""))
+        extra = set(p) - allowed
+        if extra:
+            raise ValueError(f"panels[{k}] has unknown keys {sorted(extra)}; allowed: "
+                             f"{sorted(allowed)}")
+        _panel(subfigs[k // ncols, k % ncols], p["image"], p["vh"], tf=p.get("tf"),
+               target=p.get("target"), title=p.get("title"), image_title=p.get("image_title"),
+               background=background, data_histogram=p.get("data_histogram", True))
     if title:
         fig.suptitle(title)
     return fig

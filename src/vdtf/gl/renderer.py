@@ -518,8 +518,6 @@ class Renderer:
             grad.bind_to_storage_buffer(3)
             self._table("dtau", adjoint["dtau"]).use(4)
             self._bind(prog, "u_dtau", 4)
-            prog["u_ibar"].value = adjoint["ibar"]
-            prog["u_inv_total"].value = adjoint["inv_total"]
         if not plan.empty:
             prog.run(gx, gy, 1)
         if histogram:
@@ -924,8 +922,11 @@ class Renderer:
         """``V = Σ I·VH`` (normalized or raw) and ``∂V/∂A`` in two GPU passes (DESIGN §4).
 
         Same keywords and result as :func:`vdtf.reference.visibility_gradient`. The forward
-        pass computes the VH and, per pixel, ``Σ I·c`` and ``Σ c``; the adjoint pass walks the
-        rays again and adds ``∂L/∂τ_k · r_k/(1 − A[b_k])`` into per-workgroup float32
+        pass computes the VH and, per pixel, the summed optical depth and the last sample; the
+        adjoint pass walks the rays again, back to front, with
+        ``∂L/∂τ_k = T_{k+1}·(w_k − R_{k+1})`` (``R`` the weighted visibility behind sample
+        ``k`` as if it started at ``T = 1``, so nothing cancels where ``T`` is tiny), and adds
+        ``∂L/∂τ_k · r_k/(1 − A[b_k])`` into per-workgroup float32
         histograms (float atomics: the order of additions inside a workgroup is not fixed, so
         the gradient is reproducible to float32 rounding, not bit for bit), summed in float64.
         """
