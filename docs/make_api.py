@@ -1,0 +1,118 @@
+"""Write docs/api.md: every public name of vdtf with its signature and one-line description.
+
+The text comes from the docstrings (their first paragraph), so the reference stays in step with
+the code. Run from the repository root::
+
+    python docs/make_api.py            # writes docs/api.md
+    python docs/make_api.py --check    # exits 1 if docs/api.md is out of date
+"""
+
+import argparse
+import importlib
+import inspect
+import sys
+from pathlib import Path
+
+# (module, names or None for its __all__, heading, one-line description of the module)
+SECTIONS = [
+    ("vdtf", ["Volume", "read", "Camera", "GaussianMixture", "PiecewiseLinear", "Box",
+              "Triangle", "Sum", "TransferFunction", "VisibilityHistogram", "Renderer",
+              "optimize", "explore"],
+     "vdtf", "The top-level names (``import vdtf``)."),
+    ("vdtf.reference", None, "vdtf.reference",
+     "The float64 numpy renderer: the oracle for every GPU result."),
+    ("vdtf.energy", ["evaluate", "Energy", "Objective"], "vdtf.energy",
+     "The energy of paper eq. 8 and its gradient."),
+    ("vdtf.optimize", ["OptimizeResult", "ExploreResult"], "vdtf.optimize",
+     "Results of the optimizers (the functions are ``vdtf.optimize`` and ``vdtf.explore``)."),
+    ("vdtf.transfer", ["colormap_table", "opacity_table", "bin_centers"], "vdtf.transfer",
+     "Helpers for transfer-function tables."),
+    ("vdtf.datasets", None, "vdtf.datasets", "Built-in volumes and phantoms."),
+    ("vdtf.plot", None, "vdtf.plot", "Pictures: the VH of Fig. 1, convergence, images."),
+    ("vdtf.widgets", None, "vdtf.widgets", "The Jupyter transfer-function editor."),
+    ("vdtf.interop", None, "vdtf.interop", "Transfer functions to and from VTK, pyvista, ParaView."),
+    ("vdtf.cli", ["main", "default_tf", "load_volume", "build_parser"], "vdtf.cli",
+     "The ``vdtf`` command line (see ``vdtf --help``)."),
+]
+
+
+def summary(obj):
+    doc = inspect.getdoc(obj) or ""
+    para = doc.strip().split("\n\n")[0]
+    return " ".join(para.split()) or "(no description)"
+
+
+def signature(name, obj, method=False):
+    try:
+        sig = inspect.signature(obj)
+    except (TypeError, ValueError):
+        return name
+    params = list(sig.parameters.values())
+    if method and params and params[0].name in ("self", "cls"):
+        params = params[1:]
+    sig = sig.replace(parameters=params, return_annotation=inspect.Signature.empty)
+    return f"{name}{sig}"
+
+
+def public_methods(cls):
+    out = []
+    for name, member in vars(cls).items():
+        if name.startswith("_"):
+            continue
+        if isinstance(member, (staticmethod, classmethod)):
+            member = member.__func__
+        if isinstance(member, property):
+            out.append((name, None, summary(member)))
+        elif inspect.isfunction(member):
+            out.append((name, member, summary(member)))
+    return out
+
+
+def render():
+    lines = ["# API reference", "",
+             "Generated from the docstrings by `python docs/make_api.py`; see each docstring "
+             "(`help(vdtf.X)`) for parameters, equations and examples.", ""]
+    for modname, names, heading, desc in SECTIONS:
+        mod = importlib.import_module(modname)
+        if names is None:
+            names = list(getattr(mod, "__all__", []))
+        lines += [f"## `{heading}`", "", desc, ""]
+        for name in names:
+            obj = getattr(mod, name) if modname != "vdtf" or name not in ("optimize",) \
+                else importlib.import_module("vdtf.optimize").optimize
+            if inspect.ismodule(obj):
+                continue
+            qual = name if modname == "vdtf" else f"{modname.split('.', 1)[1]}.{name}"
+            if inspect.isclass(obj):
+                lines.append(f"- **`{signature(qual, obj)}`** — {summary(obj)}")
+                for mname, member, text in public_methods(obj):
+                    shown = signature(mname, member, method=True) if member is not None \
+                        else mname
+                    lines.append(f"  - `{shown}` — {text}")
+            elif callable(obj):
+                lines.append(f"- **`{signature(qual, obj)}`** — {summary(obj)}")
+            else:
+                lines.append(f"- **`{qual}`** — {summary(obj) if obj.__doc__ else repr(obj)}")
+        lines.append("")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--check", action="store_true", help="fail if docs/api.md is out of date")
+    p.add_argument("--output", default=str(Path(__file__).with_name("api.md")))
+    args = p.parse_args(argv)
+    text = render()
+    out = Path(args.output)
+    if args.check:
+        if not out.is_file() or out.read_text() != text:
+            print(f"{out} is out of date: run python docs/make_api.py", file=sys.stderr)
+            return 1
+        return 0
+    out.write_text(text)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
