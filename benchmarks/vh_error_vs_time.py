@@ -81,8 +81,7 @@ tf = vdtf.TransferFunction.from_json(args["tf"])
 cam = vdtf.Camera.orbit(30, 20, size=(args["r"], args["r"])).resolve(vol)
 plan = vdtf.sampling.plan_slices(vol, cam, args["slices"])
 pl = pv.Plotter(off_screen=True, window_size=(args["r"], args["r"]))
-actor = pl.add_volume(vol.to_pyvista(), opacity=tf.opacity(256), mapper="gpu", cmap="viridis",
-                      clim=vol.value_range, shade=False, show_scalar_bar=False)
+actor = vdtf.interop.add_volume(pl, vol, tf, mapper="gpu")
 actor.mapper.SetAutoAdjustSampleDistances(False)
 actor.mapper.SetSampleDistance(float(plan.ds))
 pl.camera.position = tuple(cam.eye)
@@ -90,13 +89,16 @@ pl.camera.focal_point = tuple(cam.target)
 pl.camera.up = tuple(cam.up)
 pl.camera.view_angle = cam.fov
 pl.render()
+img = pl.screenshot(transparent_background=True, return_img=True)
+if img[..., 3].max() == 0:
+    raise RuntimeError("pyvista's GPU volume mapper drew nothing")
 times = []
-for _ in range(args["repeats"]):
+for i in range(args["repeats"]):
+    pl.camera.azimuth += 1e-3  # a changed camera makes VTK render again
     t = time.perf_counter()
     pl.render()
     times.append(time.perf_counter() - t)
-print(json.dumps({"seconds": statistics.median(times),
-                  "renderer": pl.render_window.ReportCapabilities().splitlines()[1:3]}))
+print(json.dumps({"seconds": statistics.median(times)}))
 """
 
 

@@ -33,6 +33,7 @@ uniform int u_slices;
 uniform vec2 u_range;        // (lo, hi) of the value normalization
 uniform float u_span;        // hi - lo
 uniform int u_bins;
+uniform float u_min_transmittance;  // 0: exact; image passes may stop a ray below this
 uniform sampler2D u_ext;     // (bins x 1) R32F: extinction per opacity unit, -ln(1 - A[b])
 
 struct Ray {

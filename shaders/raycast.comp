@@ -170,7 +170,10 @@ void main() {
             if (e < OPAQUE_DEPTH) tau += e;
             k_last = k;
 #endif
-            if (T == 0.0) break;   // exact: nothing behind an opaque sample contributes
+            // exact: nothing behind an opaque sample contributes; image-only passes may stop
+            // once the transmittance is below u_min_transmittance (their alpha then misses
+            // at most that much per pixel)
+            if (T <= u_min_transmittance) break;
         }
 #endif
 #ifdef HISTOGRAM

@@ -30,7 +30,7 @@ void main() {
 #endif
     float c = 0.0;
     int b = 0;
-    if (T > 0.0) {
+    if (T > u_min_transmittance) {
         Ray r = make_ray(vec2(p) + 0.5);
         vec3 pos;
         if (classify(r, depth_of_slice(u_slice), b, pos)) {

@@ -159,7 +159,8 @@ def scenes(draw):
 def test_invariants(scene):
     vol, tf, cam, bins, slices, interp = scene
     vh = ref.visibility_histogram(vol, tf, cam, bins=bins, slices=slices, interpolation=interp)
-    img = ref.render(vol, tf, cam, bins=bins, slices=slices, interpolation=interp)
+    img = ref.render(vol, tf, cam, bins=bins, slices=slices, interpolation=interp,
+                     min_transmittance=0.0)
     assert np.all(vh.values >= 0.0)
     assert vh.total == pytest.approx(img[..., 3].sum(), rel=1e-12, abs=1e-12)
     assert np.all(img[..., 3] <= 1.0 + 1e-12)

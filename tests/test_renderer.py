@@ -271,3 +271,21 @@ def test_survives_a_pyvista_plotter_in_the_same_process():
         pl.close()
         np.testing.assert_array_equal(during.values, before.values)
         assert any("context was lost" in str(w.message) for w in caught)
+
+
+def test_early_ray_termination_bounds_the_alpha_error(renderer):
+    # an almost opaque scene: rays stop once T <= 1e-3, so alpha falls short by at most 1e-3;
+    # GPU and reference stop at the same samples
+    vol = vdtf.datasets.shells(24, smooth=1.0)
+    tf = vdtf.GaussianMixture([0.33, 0.66, 1.0], [0.1, 0.1, 0.1], [1.0, 1.0, 1.0])
+    cam = vdtf.Camera.orbit(20, 10, size=(24, 24))
+    full = ref.render(vol, tf, cam, slices=48, bins=64, min_transmittance=0.0)
+    cut = ref.render(vol, tf, cam, slices=48, bins=64, min_transmittance=1e-3)
+    gpu = renderer.render(vol, tf, cam, slices=48, bins=64, min_transmittance=1e-3)
+    diff = full[..., 3] - cut[..., 3]
+    assert diff.min() >= 0 and diff.max() <= 1e-3 and diff.max() > 0
+    assert np.abs(gpu - cut).max() < 1e-4
+    vh = renderer.visibility_histogram(vol, tf, cam, slices=48, bins=64)
+    assert vh.total == pytest.approx(full[..., 3].sum(), rel=1e-6)
+    with pytest.raises(ValueError, match="min_transmittance"):
+        renderer.render(vol, tf, cam, min_transmittance=1.0)

@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .histogram import VisibilityHistogram
-from .sampling import (check_bins, check_interpolation, extinction, opacity_table,
-                       plan_slices, resolve_colormap)
+from .sampling import (check_bins, check_interpolation, check_min_transmittance, extinction,
+                       opacity_table, plan_slices, resolve_colormap)
 from .volume import Volume
 
 #: Headlight shading: ambient and diffuse weights (``render(..., shading=True)``).
@@ -195,7 +195,7 @@ def _setup(volume, tf, camera, bins, slices, interpolation, opacity_unit):
 
 
 def _forward(volume, plan, bins, interpolation, ext, colours=None, weights=None,
-             shading=False):
+             shading=False, min_transmittance=0.0):
     """One front-to-back sweep: VH, per-pixel alpha, optional colour and weighted sum."""
     w, h = plan.camera.size
     npix = w * h
@@ -208,6 +208,10 @@ def _forward(volume, plan, bins, interpolation, ext, colours=None, weights=None,
     grad = gradient_field(volume) if shading else None
     for item in samples(volume, plan, bins, interpolation, geometry=shading):
         pix, b, r = item[:3]
+        if min_transmittance > 0.0 and pix.size:
+            go = T[pix] > min_transmittance  # early ray termination (image passes only)
+            item = tuple(x[go] for x in item)
+            pix, b, r = item[:3]
         if pix.size == 0:
             continue
         count += pix.size
@@ -283,7 +287,7 @@ def visibility_histogram(volume, tf, camera, *, bins=256, slices=256, interpolat
 
 
 def render(volume, tf, camera, *, slices=256, colormap=None, bins=256, interpolation="linear",
-           opacity_unit=None, background=None, shading=False):
+           opacity_unit=None, background=None, shading=False, min_transmittance=1e-6):
     """Render ``volume`` front to back; float64 ``(H, W, 4)`` premultiplied RGBA.
 
     Row 0 is the top of the image. ``rgb = Σ_k c_k·C[b_k]`` and ``alpha = Σ_k c_k`` with
@@ -303,13 +307,18 @@ def render(volume, tf, camera, *, slices=256, colormap=None, bins=256, interpola
         Headlight gradient shading of the colour (never of the opacity, so the VH is
         unchanged): each sample's colour is scaled by :func:`shading_factor` of the
         interpolated :func:`gradient_field`.
+    min_transmittance : float
+        Early ray termination: a ray stops once its transmittance is at most this, so each
+        pixel's alpha falls short of the full sum by at most ``min_transmittance``
+        (0: composite every sample; histograms never stop early).
     """
     from .transfer import colormap_table
 
     bins, plan, _, ext = _setup(volume, tf, camera, bins, slices, interpolation, opacity_unit)
     colours = colormap_table(resolve_colormap(colormap, tf), bins)
+    stop = check_min_transmittance(min_transmittance)
     _, alpha, rgb, _, _ = _forward(volume, plan, bins, interpolation, ext, colours=colours,
-                                   shading=bool(shading))
+                                   shading=bool(shading), min_transmittance=stop)
     w, h = plan.camera.size
     img = np.concatenate([rgb, alpha[:, None]], axis=1).reshape(h, w, 4)
     if background is not None:

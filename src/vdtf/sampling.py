@@ -27,7 +27,8 @@ import numpy as np
 from .camera import Camera
 
 __all__ = ["SlicePlan", "plan_slices", "check_bins", "check_slices", "check_interpolation",
-           "opacity_table", "extinction", "resolve_colormap", "INTERPOLATIONS"]
+           "opacity_table", "extinction", "resolve_colormap", "check_min_transmittance",
+           "INTERPOLATIONS"]
 
 INTERPOLATIONS = ("linear", "nearest")
 
@@ -58,6 +59,14 @@ def check_interpolation(interpolation):
     if interpolation not in INTERPOLATIONS:
         raise ValueError(f"interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}")
     return interpolation
+
+
+def check_min_transmittance(value):
+    """Validate the early-ray-termination threshold of an image pass: a number in [0, 1)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
+            or not 0.0 <= value < 1.0:
+        raise ValueError(f"min_transmittance must be a number in [0, 1), got {value!r}")
+    return float(value)
 
 
 def opacity_table(tf, bins):

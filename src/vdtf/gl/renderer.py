@@ -20,8 +20,8 @@ import numpy as np
 
 from ..histogram import VisibilityHistogram
 from ..reference import OPACITY_CLAMP, VisibilityGradient, _weights_table
-from ..sampling import (check_bins, check_interpolation, extinction, opacity_table,
-                        plan_slices, resolve_colormap)
+from ..sampling import (check_bins, check_interpolation, check_min_transmittance, extinction,
+                        opacity_table, plan_slices, resolve_colormap)
 from ..volume import Volume
 from .context import GLUnavailableError, create_context, current_egl_context
 from .shaders import compute as compile_compute
@@ -444,6 +444,7 @@ class Renderer:
             "u_range": (lo, hi),
             "u_span": hi - lo,
             "u_bins": bins,
+            "u_min_transmittance": 0.0,
         }
         for name, value in values.items():
             if name in prog:
@@ -470,7 +471,7 @@ class Renderer:
 
     # ------------------------------------------------------------------ compute path
     def _compute(self, volume, plan, bins, ext, defines, *, histogram=False, color=None,
-                 weights=None, adjoint=None, bare=False):
+                 weights=None, adjoint=None, bare=False, min_transmittance=0.0):
         """One dispatch of ``raycast.comp``; returns the requested outputs."""
         w, h = plan.camera.size
         gx, gy = self._groups(plan)
@@ -491,6 +492,8 @@ class Renderer:
             d["BARE"] = 1
         prog = self._program("raycast.comp", **d)
         self._set_uniforms(prog, volume, plan, bins, ext)
+        if "u_min_transmittance" in prog:
+            prog["u_min_transmittance"].value = min_transmittance
         out = {}
         if histogram:
             hist = self._buffer("hist", 12 * bins)
@@ -650,7 +653,8 @@ class Renderer:
             self._poly_vao[("quad", id(prog))] = vao
         return vao
 
-    def _slices(self, volume, plan, bins, ext, defines, *, color=None, consumer=None):
+    def _slices(self, volume, plan, bins, ext, defines, *, color=None, consumer=None,
+                min_transmittance=0.0):
         """Composite slice by slice with ping-pong textures; call ``consumer(k, rows)`` after
         each slice with the sample texture filled (``rows``: bottom-first pixel row range)."""
         ctx = self.ctx
@@ -671,6 +675,8 @@ class Renderer:
             d["SAMPLES"] = 1
         prog = self._program("slice.vert", "slice.frag", **d)
         self._set_uniforms(prog, volume, plan, bins, ext)
+        if "u_min_transmittance" in prog:
+            prog["u_min_transmittance"].value = min_transmittance
         if color is not None:
             self._table("colors", np.column_stack([color, np.ones(bins)]), 4).use(2)
             self._bind(prog, "u_colors", 2)
@@ -869,7 +875,7 @@ class Renderer:
     @_current
     def render(self, volume, tf, camera, *, slices=256, colormap=None, bins=256,
                interpolation="linear", opacity_unit=None, background=None, shading=False,
-               method="auto"):
+               min_transmittance=1e-6, method="auto"):
         """Render ``volume``; float32 ``(H, W, 4)`` premultiplied RGBA, row 0 at the top.
 
         Same keywords and result as :func:`vdtf.reference.render`. ``method="slices"`` draws
@@ -877,7 +883,9 @@ class Renderer:
         textures; ``"compute"`` walks the same planes per pixel in one pass; ``"auto"`` picks the
         faster here (``"compute"``). ``shading=True`` scales each sample's colour by the
         headlight factor of :func:`vdtf.reference.shading_factor`; only then is a gradient
-        texture made (once per volume).
+        texture made (once per volume). A ray stops once its transmittance is at most
+        ``min_transmittance`` (early ray termination, as in the reference: each pixel's
+        alpha then falls short by at most that; 0 composites every sample).
         """
         from ..transfer import colormap_table
 
@@ -886,14 +894,17 @@ class Renderer:
         bins, plan, a, ext, defines = self._prepare(volume, tf, camera, bins, slices,
                                                     interpolation, opacity_unit)
         colours = colormap_table(resolve_colormap(colormap, tf), bins)
+        stop = check_min_transmittance(min_transmittance)
         w, h = plan.camera.size
         if shading:
             defines["SHADING"] = 1
             self._gradient_texture(volume).use(7)
         if method in ("auto", "compute"):
-            img = self._compute(volume, plan, bins, ext, defines, color=colours)["image"]
+            img = self._compute(volume, plan, bins, ext, defines, color=colours,
+                                min_transmittance=stop)["image"]
         else:
-            tex = self._slices(volume, plan, bins, ext, defines, color=colours)
+            tex = self._slices(volume, plan, bins, ext, defines, color=colours,
+                               min_transmittance=stop)
             acc = np.frombuffer(tex.read(), dtype=np.float32)
             img = self._image_from_rows(acc, w, h, 4)
             img[..., 3] = 1.0 - img[..., 3]
