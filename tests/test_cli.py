@@ -247,3 +247,22 @@ def test_demo_default_size_is_quick_on_the_gpu(capsys, tmp_path, gl_context):
     elapsed = time.perf_counter() - t0
     assert status == 0, err
     assert elapsed < 60.0, f"vdtf demo took {elapsed:.1f} s at default sizes"
+
+
+def test_bench_times_every_gpu_method(capsys, gl_context):
+    status, stdout, err = run(capsys, "bench", "--size", 16, "--slices", 8, "--bins", 16,
+                              "--repeat", 1, "--volume", "neghip")
+    assert status == 0, err
+    for method in ("compute", "slices", "scatter", "gather"):
+        assert method in stdout
+    # every GPU row agrees with the reference (last column, relative L1)
+    rows = [ln.split() for ln in stdout.splitlines()
+            if ln.startswith(("render ", "histogram ")) and "reference" not in ln]
+    assert len(rows) >= 4 and all(float(r[-1]) < 1e-3 for r in rows)
+
+
+def test_render_method_needs_the_gpu(capsys, tmp_path):
+    status, _, err = run(capsys, "render", "tooth", *TINY, "--method", "slices", "--output",
+                         tmp_path / "x.png")
+    assert status == 2
+    assert_one_line_error(err, "--method", "GPU")

@@ -227,9 +227,14 @@ class _Backend:
             print("vdtf: note: OpenGL is not available here, using the numpy reference renderer "
                   "(slower; use --size/--slices to shrink the work)", file=sys.stderr)
 
-    def render(self, volume, tf, camera, **kw):
+    def render(self, volume, tf, camera, method="auto", **kw):
         from .widgets import _render
 
+        if self.renderer is not None:
+            kw["method"] = method
+        elif method not in ("auto", "reference"):
+            raise _Error(f"--method {method!r} needs the GPU renderer; the reference has only "
+                         "'reference'")
         return _render(self.renderer, volume, tf, camera, **kw)
 
     def histogram(self, volume, tf, camera, method="auto", **kw):
@@ -317,7 +322,7 @@ def _cmd_render(args):
     cam = _camera(args)
     with _Backend(args.renderer, args.quiet) as be:
         t0 = time.perf_counter()
-        img = be.render(vol, tf, cam, slices=args.slices, bins=args.bins,
+        img = be.render(vol, tf, cam, method=args.method, slices=args.slices, bins=args.bins,
                         colormap=args.colormap)
         dt = time.perf_counter() - t0
     plot.save_png(img, out, background=args.background)
@@ -669,6 +674,8 @@ def build_parser():
     add_common(p)
     p.add_argument("volume", metavar="VOLUME", help="volume file or built-in name (tooth, neghip)")
     p.add_argument("--output", "-o", required=True, metavar="IMAGE.png")
+    p.add_argument("--method", default="auto",
+                   help="GPU render method: auto, compute, slices (default auto)")
 
     p = add("histogram", "compute the visibility histogram (CSV or JSON)",
             """\
