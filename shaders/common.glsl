@@ -146,9 +146,13 @@ float optical_depth(int b, float ratio) {
     return texelFetch(u_ext, ivec2(b, 0), 0).r * ratio;
 }
 
-// 1 - exp(-e) without cancellation for small e (GLSL has no expm1).
+// 1 - exp(-e) without cancellation for small e (GLSL has no expm1): below 0.5 its Taylor
+// series to e^8 (relative error < 1e-7), above it 1 - exp(-e) loses at most a bit. (Three
+// terms below 1e-3, as before, left 1 - exp(-e) to lose up to 5e-5 just above 1e-3.)
 float alpha_of(float e) {
-    return e < 1e-3 ? e * (1.0 - e * (0.5 - e * (1.0 / 6.0))) : 1.0 - exp(-e);
+    if (e >= 0.5) return 1.0 - exp(-e);
+    return e * (1.0 - e * (1.0 / 2.0 - e * (1.0 / 6.0 - e * (1.0 / 24.0 - e * (1.0 / 120.0
+           - e * (1.0 / 720.0 - e * (1.0 / 5040.0 - e * (1.0 / 40320.0))))))));
 }
 
 #if SHADING
