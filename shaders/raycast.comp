@@ -92,12 +92,16 @@ void main() {
     bool in_image = px.x < u_size.x && px.y < u_size.y;
     int pix = px.y * u_size.x + px.x;
     float T = 1.0;
+    // T = exp(-tau), with tau the optical depth so far summed compensated (Kahan): multiplying
+    // T by exp(-e) in float32 rounds the same way at every sample of a uniform medium, an error
+    // that grows with the number of slices (1.5e-4 to 4e-4 of the VH at 8192); this one does not
+    precise float tau = 0.0, tau_err = 0.0;
     float alpha = 0.0;
 #ifdef COLOR
     vec3 rgb = vec3(0.0);
 #endif
 #ifdef WEIGHTS
-    float tau = 0.0;
+    float tau_sum = 0.0;
     int k_last = -1;
 #endif
 #ifdef HISTOGRAM
@@ -142,7 +146,11 @@ void main() {
             if (!classify(r, depth_of_slice(k), b, pos)) continue;
             float e = optical_depth(b, r.ratio);
             float c = T * alpha_of(e);
-            T *= exp(-e);
+            precise float y = e - tau_err;
+            precise float t = tau + y;
+            tau_err = (t - tau) - y;
+            tau = t;
+            T = exp(-tau);
             alpha += c;
 #ifdef HISTOGRAM
             // consecutive samples of one bin are summed in a register first (at most RUN
@@ -167,7 +175,7 @@ void main() {
 #endif
 #endif
 #ifdef WEIGHTS
-            if (e < OPAQUE_DEPTH) tau += e;
+            if (e < OPAQUE_DEPTH) tau_sum += e;
             k_last = k;
 #endif
             // exact: nothing behind an opaque sample contributes; image-only passes may stop
@@ -186,7 +194,7 @@ void main() {
         g_trans[pix] = T;
 #endif
 #ifdef WEIGHTS
-        g_sums[pix] = vec2(tau, float(k_last));
+        g_sums[pix] = vec2(tau_sum, float(k_last));
 #endif
     }
 #if (defined(HISTOGRAM) && defined(SHARED_HIST)) || defined(SHARED_GRAD)
