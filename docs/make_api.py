@@ -30,7 +30,8 @@ SECTIONS = [
     ("vdtf.datasets", None, "vdtf.datasets", "Built-in volumes and phantoms."),
     ("vdtf.plot", None, "vdtf.plot", "Pictures: the VH of Fig. 1, convergence, images."),
     ("vdtf.widgets", None, "vdtf.widgets", "The Jupyter transfer-function editor."),
-    ("vdtf.interop", None, "vdtf.interop", "Transfer functions to and from VTK, pyvista, ParaView."),
+    ("vdtf.interop", None, "vdtf.interop",
+     "Transfer functions to and from VTK, pyvista and ParaView."),
     ("vdtf.cli", ["main", "default_tf", "load_volume", "build_parser"], "vdtf.cli",
      "The ``vdtf`` command line (see ``vdtf --help``)."),
 ]

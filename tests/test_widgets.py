@@ -1,4 +1,4 @@
-"""vdtf.widgets.TransferFunctionEditor driven without a browser: set widget values, check results."""
+"""The transfer-function editor driven without a browser: set widget values, check results."""
 
 import matplotlib
 

@@ -480,7 +480,8 @@ def _cmd_demo(args):
     fig.savefig(name("convergence", "convergence.png"))
     e0 = res.history[0]["energy"] if res.history else float("nan")
     summary = {
-        "volume": {"name": vol.name, "shape": list(vol.shape), "value_range": list(vol.value_range)},
+        "volume": {"name": vol.name, "shape": list(vol.shape),
+                   "value_range": list(vol.value_range)},
         "camera": {"azimuth": args.azimuth, "elevation": args.elevation, "size": list(cam.size),
                    "projection": args.projection},
         "renderer": be.description, "bins": args.bins, "slices": args.slices,

@@ -400,7 +400,8 @@ def to_paraview_json(tf, volume, colormap=None, name="vdtf", *, bins=256):
 
 
 def _load_preset(obj):
-    if isinstance(obj, os.PathLike) or (isinstance(obj, str) and not obj.lstrip().startswith(("[", "{"))):
+    is_text = isinstance(obj, str) and obj.lstrip().startswith(("[", "{"))
+    if isinstance(obj, os.PathLike) or (isinstance(obj, str) and not is_text):
         path = Path(obj)
         try:
             text = path.read_text()
