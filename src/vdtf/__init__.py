@@ -37,6 +37,7 @@ _LAZY = {
     "plot": ("vdtf.plot", None),
     "interop": ("vdtf.interop", None),
     "widgets": ("vdtf.widgets", None),
+    "cli": ("vdtf.cli", None),
     "io": ("vdtf.io", None),
     "transfer": ("vdtf.transfer", None),
     "volume": ("vdtf.volume", None),
