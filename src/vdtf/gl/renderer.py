@@ -706,7 +706,12 @@ class Renderer:
             hull = self._hull(np.vstack(pts))
             if len(hull) < 3:
                 continue
-            hull = np.clip(hull, -1.5, 1.5).astype(np.float32)
+            if np.abs(hull).max() > 1.5:
+                # clamping the corners of a polygon far larger than the view (an eye inside or
+                # close to the box) onto the square can cut pieces off it: draw the whole view
+                # instead, classify() still tests every sample exactly
+                hull = 1.5 * _SQUARE
+            hull = hull.astype(np.float32)
             self._poly_vbo.write(hull.tobytes())
             out_fb.use()
             in_tex.use(5)
