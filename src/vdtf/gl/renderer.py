@@ -404,6 +404,10 @@ class Renderer:
         if not isinstance(volume, Volume):
             raise TypeError(f"volume must be a vdtf.Volume, got {type(volume).__name__}")
         bins = check_bins(bins)
+        if bins > self.max_texture_size:
+            # the opacity, colour and histogram tables are textures one bin per texel wide
+            raise ValueError(f"bins must be at most {self.max_texture_size} on this driver (its "
+                             f"texture width limit), got {bins}")
         check_interpolation(interpolation)
         if self.size is not None:
             camera = camera.with_size(self.size)
