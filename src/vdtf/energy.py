@@ -410,6 +410,13 @@ class Objective:
     def _visibility(self, tf_theta, with_grad):
         """(value, grad_opacity or None, histogram) from the backend."""
         t = time.perf_counter()
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            out = self._backend_call(tf_theta, with_grad)
+        self.passes += 1
+        self.time += time.perf_counter() - t
+        return out
+
+    def _backend_call(self, tf_theta, with_grad):
         if with_grad:
             vg = self.backend.visibility_gradient(self.volume, tf_theta, self.camera,
                                                   self.importance, normalized=True, **self._kw)
@@ -418,8 +425,6 @@ class Objective:
             hist = self.backend.visibility_histogram(self.volume, tf_theta, self.camera,
                                                      **self._kw)
             out = float(self.importance @ hist.normalized()), None, hist
-        self.passes += 1
-        self.time += time.perf_counter() - t
         return out
 
     def _total(self, theta):
@@ -564,6 +569,10 @@ def evaluate(volume, tf, camera, *, renderer=None, target=None, importance=None,
     ``∂E/∂θ = Jᵀ·(β1·(2/N)·(A − O) − β2·∂(Σ I·VHn)/∂A) + β3·∂E_C/∂θ`` where ``J = ∂A/∂θ`` is the
     transfer function's analytic Jacobian (``tf.jacobian``) and ``∂(Σ I·VHn)/∂A`` comes from
     the backend's ``visibility_gradient``.
+
+    Floating-point warnings inside the backend are silenced: when the image's total opacity is
+    so small (~1e-300 pixels) that ``1/Σ VH`` overflows, the gradient comes back non-finite, and
+    :func:`vdtf.optimize` rejects such points instead of stepping to them.
 
     Examples
     --------
