@@ -423,3 +423,9 @@ def test_gpu_fig7_sweep(renderer, vol, cam, tf):
         out = fig7_sweep(vol, cam, tf, renderer=renderer, **KW)
     bone = [b for b, _, _ in out]
     assert bone[0] < bone[1] < bone[2]
+
+
+def test_gpu_view_that_misses_the_volume(renderer, vol, tf):
+    cam = vdtf.Camera.look_at((100, 100, 100), (200, 200, 200), size=(N, N))
+    res = vdtf.optimize(vol, tf, cam, renderer=renderer, **KW)
+    assert res.status == 4 and "nothing is visible" in res.message and res.fun == 0.0

@@ -54,7 +54,7 @@ DEFAULT_OPTIONS = {
     "disp": False,
     "step": 0.05,
     "restart": 0.2,
-    "maxls": 20,
+    "maxls": 12,
     "scaling": True,
     "c2": None,
     "fd_step": None,
@@ -275,9 +275,14 @@ def _projected_gradient(x, g, lo, hi):
 def _nothing_visible(e):
     if e.visible:
         return ""
-    if e.info.get("samples") == 0:
+    samples = e.info.get("samples")
+    if samples == 0:
         return ("the camera sees none of the volume (no samples), so the visibility histogram "
                 "is zero and E_V and its gradient vanish")
+    if samples is None:             # the backend does not count samples
+        return ("nothing is visible (the visibility histogram is zero: the camera sees none of "
+                "the volume, or every sampled value has zero opacity), so E_V and its gradient "
+                "vanish")
     return ("nothing is visible under this transfer function (the visibility histogram is zero: "
             "every sampled value has zero opacity), so E_V and its gradient vanish")
 
@@ -326,7 +331,7 @@ def _wolfe(run, x, e, d, gamma, opts, c2):
     g0 = e.grad
     f0 = e.total
     slope0 = float(g0 @ d)
-    budget = [opts["maxls"] + _MAX_EXPAND]
+    budget = [opts["maxls"]]
     best = [None]
 
     def phi(t):
@@ -344,7 +349,7 @@ def _wolfe(run, x, e, d, gamma, opts, c2):
         return best[0]
 
     def zoom(alo, flo, dlo, ahi, fhi, dhi):
-        while budget[0] > 0 and abs(ahi - alo) > 1e-12 * max(abs(alo), abs(ahi)):
+        while budget[0] > 0 and abs(ahi - alo) > 1e-8 * max(abs(alo), abs(ahi)):
             t = None
             if np.isfinite(fhi) and np.isfinite(dhi):
                 t = _cubic_min(alo, flo, dlo, ahi, fhi, dhi)
@@ -646,7 +651,7 @@ def optimize(volume, tf0, camera, *, renderer=None, target=None, importance=None
         * ``step`` (0.05): max-norm of the first trial move in ``θ``;
         * ``restart`` (0.2): Powell's threshold, CG restarts along ``−g`` when
           ``|g_k·g_{k−1}| >= restart·|g_k|²``;
-        * ``maxls`` (20): most interpolation trials per line search;
+        * ``maxls`` (12): most trial points per line search;
         * ``c2`` (0.1 for CG, 0.9 for SD): curvature constant of the Wolfe conditions;
         * ``scaling`` (True): diagonal preconditioning in the parameters' natural units;
         * ``fd_step``: relative step of ``gradient="fd"`` (:meth:`vdtf.energy.Objective.fd_steps`).
