@@ -22,8 +22,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .histogram import VisibilityHistogram
-from .sampling import (check_bins, check_interpolation, check_min_transmittance, extinction,
-                       opacity_table, plan_slices, resolve_colormap)
+from .sampling import (check_background, check_bins, check_flag, check_interpolation,
+                       check_min_transmittance, extinction, opacity_table, plan_slices,
+                       resolve_colormap)
 from .volume import Volume
 
 #: Headlight shading: ambient and diffuse weights (``render(..., shading=True)``).
@@ -278,7 +279,7 @@ def visibility_histogram(volume, tf, camera, *, bins=256, slices=256, interpolat
     >>> bool(vh.values[-1] > 0 and vh.values[0] == 0)
     True
     """
-    if method not in (None, "reference"):
+    if not (method is None or (isinstance(method, str) and method == "reference")):
         raise ValueError(f"the reference has only method='reference', got {method!r}")
     bins, plan, _, ext = _setup(volume, tf, camera, bins, slices, interpolation, opacity_unit)
     vh, _, _, _, count = _forward(volume, plan, bins, interpolation, ext)
@@ -318,14 +319,11 @@ def render(volume, tf, camera, *, slices=256, colormap=None, bins=256, interpola
     colours = colormap_table(resolve_colormap(colormap, tf), bins)
     stop = check_min_transmittance(min_transmittance)
     _, alpha, rgb, _, _ = _forward(volume, plan, bins, interpolation, ext, colours=colours,
-                                   shading=bool(shading), min_transmittance=stop)
+                                   shading=check_flag(shading, "shading"), min_transmittance=stop)
     w, h = plan.camera.size
     img = np.concatenate([rgb, alpha[:, None]], axis=1).reshape(h, w, 4)
     if background is not None:
-        bg = np.asarray(background, dtype=np.float64).reshape(-1)
-        if bg.size != 3 or not np.all(np.isfinite(bg)):
-            raise ValueError(f"background must be 3 finite numbers (r, g, b), got {background!r}")
-        img[..., :3] += (1.0 - img[..., 3:4]) * bg
+        img[..., :3] += (1.0 - img[..., 3:4]) * check_background(background)
     return img
 
 
@@ -397,6 +395,7 @@ def visibility_gradient(volume, tf, camera, importance, *, normalized=True, bins
     """
     bins, plan, a, ext = _setup(volume, tf, camera, bins, slices, interpolation, opacity_unit)
     imp = _weights_table(importance, bins)
+    normalized = check_flag(normalized, "normalized")
     vh, alpha, _, li, count = _forward(volume, plan, bins, interpolation, ext, weights=imp)
     hist = VisibilityHistogram(vh, volume.value_range, method="reference", tf=tf, volume=volume,
                                info=_info(plan, count, interpolation))

@@ -28,7 +28,7 @@ from .camera import Camera
 
 __all__ = ["SlicePlan", "plan_slices", "check_bins", "check_slices", "check_interpolation",
            "opacity_table", "extinction", "resolve_colormap", "check_min_transmittance",
-           "INTERPOLATIONS"]
+           "check_flag", "check_background", "INTERPOLATIONS"]
 
 INTERPOLATIONS = ("linear", "nearest")
 
@@ -56,7 +56,7 @@ def check_slices(slices):
 
 def check_interpolation(interpolation):
     """Validate the sampling filter: ``"linear"`` (trilinear) or ``"nearest"``."""
-    if interpolation not in INTERPOLATIONS:
+    if not isinstance(interpolation, str) or interpolation not in INTERPOLATIONS:
         raise ValueError(f"interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}")
     return interpolation
 
@@ -67,6 +67,26 @@ def check_min_transmittance(value):
             or not 0.0 <= value < 1.0:
         raise ValueError(f"min_transmittance must be a number in [0, 1), got {value!r}")
     return float(value)
+
+
+def check_flag(value, name):
+    """Validate a switch: ``True``/``False`` (numpy bools and the integers 0 and 1 too)."""
+    if isinstance(value, (bool, np.bool_)) or (isinstance(value, (numbers.Integral, np.integer))
+                                               and value in (0, 1)):
+        return bool(value)
+    raise TypeError(f"{name} must be True or False, got {value!r}")
+
+
+def check_background(background):
+    """Validate a background colour: 3 finite numbers ``(r, g, b)``; float64 ``(3,)``."""
+    try:
+        bg = np.asarray(background)
+        bg = bg.astype(np.float64).reshape(-1) if bg.dtype.kind in "biuf" else None
+    except (TypeError, ValueError):
+        bg = None
+    if bg is None or bg.size != 3 or not np.all(np.isfinite(bg)):
+        raise ValueError(f"background must be 3 finite numbers (r, g, b), got {background!r}")
+    return bg
 
 
 def opacity_table(tf, bins):

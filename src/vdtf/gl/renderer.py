@@ -20,8 +20,9 @@ import numpy as np
 
 from ..histogram import VisibilityHistogram
 from ..reference import OPACITY_CLAMP, VisibilityGradient, _weights_table
-from ..sampling import (check_bins, check_interpolation, check_min_transmittance, extinction,
-                        opacity_table, plan_slices, resolve_colormap)
+from ..sampling import (check_background, check_bins, check_flag, check_interpolation,
+                        check_min_transmittance, extinction, opacity_table, plan_slices,
+                        resolve_colormap)
 from ..volume import Volume
 from .context import GLUnavailableError, create_context, current_egl_context
 from .shaders import compute as compile_compute
@@ -861,7 +862,7 @@ class Renderer:
         VisibilityHistogram
             ``vh.method`` says which method ran; no colour work is done.
         """
-        if method not in HISTOGRAM_METHODS:
+        if not isinstance(method, str) or method not in HISTOGRAM_METHODS:
             raise ValueError(f"method must be one of {HISTOGRAM_METHODS}, got {method!r}")
         if method == "auto":
             method = self.auto_method()
@@ -898,14 +899,14 @@ class Renderer:
         """
         from ..transfer import colormap_table
 
-        if method not in RENDER_METHODS:
+        if not isinstance(method, str) or method not in RENDER_METHODS:
             raise ValueError(f"method must be one of {RENDER_METHODS}, got {method!r}")
         bins, plan, a, ext, defines = self._prepare(volume, tf, camera, bins, slices,
                                                     interpolation, opacity_unit)
         colours = colormap_table(resolve_colormap(colormap, tf), bins)
         stop = check_min_transmittance(min_transmittance)
         w, h = plan.camera.size
-        if shading:
+        if check_flag(shading, "shading"):
             defines["SHADING"] = 1
             self._gradient_texture(volume).use(7)
         if method in ("auto", "compute"):
@@ -919,10 +920,7 @@ class Renderer:
             img[..., 3] = 1.0 - img[..., 3]
         img = np.array(img, dtype=np.float32)
         if background is not None:
-            bg = np.asarray(background, dtype=np.float32).reshape(-1)
-            if bg.size != 3 or not np.all(np.isfinite(bg)):
-                raise ValueError(f"background must be 3 finite numbers (r, g, b), got {background!r}")
-            img[..., :3] += (1.0 - img[..., 3:4]) * bg
+            img[..., :3] += (1.0 - img[..., 3:4]) * check_background(background).astype(np.float32)
         return img
 
     @_current
@@ -953,6 +951,7 @@ class Renderer:
         bins, plan, a, ext, defines = self._prepare(volume, tf, camera, bins, slices,
                                                     interpolation, opacity_unit)
         imp = _weights_table(importance, bins)
+        normalized = check_flag(normalized, "normalized")
         fwd = self._compute(volume, plan, bins, ext, defines, histogram=True, weights=imp)
         vh = fwd["vh"]
         hist = VisibilityHistogram(vh, volume.value_range, method="compute", tf=tf,
