@@ -169,6 +169,12 @@ class Renderer:
         from ..camera import _size
 
         self.size = None if size is None else _size(size)
+        if context is not None:
+            import moderngl
+
+            if not isinstance(context, moderngl.Context):
+                raise TypeError(f"context must be a moderngl.Context or None, got "
+                                f"{type(context).__name__}")
         self._own_context = context is None
         self.ctx = create_context() if context is None else context
         self._released = False
