@@ -9,7 +9,7 @@ histograms (both sum to 1). It also prints, as ratios measured in the same run:
 * compute ÷ a bare shader that samples and composites the same samples (the limit);
 * reference ÷ compute;
 * ``render()`` ÷ pyvista's ``add_volume`` with the GPU mapper at the same window and sample
-  distance.
+  distance (exact shader interpolation, and ``filtering="texture"`` like VTK's mapper).
 
 Writes ``benchmarks/results/vh_error_vs_time.csv``, ``…_ratios.csv`` and a log-log plot.
 
@@ -169,6 +169,8 @@ def main(argv=None):
                 t_ref = next((x["seconds"] for x in rows if x["dataset"] == name and
                               x["r"] == r and x["method"] == "reference"), float("nan"))
                 t_render, _ = timed(lambda: rnd.render(vol, tf, cam, **kw), reps)
+                t_render_tex, _ = timed(lambda: rnd.render(vol, tf, cam, filtering="texture",
+                                                           **kw), reps)
                 t_pv = float("nan")
                 if not args.no_pyvista:
                     try:
@@ -179,7 +181,9 @@ def main(argv=None):
                                    reference=t_ref, render=t_render, pyvista=t_pv,
                                    compute_over_bare=t_comp / t_bare,
                                    reference_over_compute=t_ref / t_comp,
-                                   render_over_pyvista=t_render / t_pv))
+                                   render_over_pyvista=t_render / t_pv,
+                                   render_texture=t_render_tex,
+                                   render_texture_over_pyvista=t_render_tex / t_pv))
     with open(args.output / "vh_error_vs_time.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
@@ -190,10 +194,12 @@ def main(argv=None):
         w.writerows(ratios)
     print("\nratios measured in this run (targets on llvmpipe: compute/bare <= 1.3, "
           "reference/compute >= 20 at 256, render/pyvista <= 1)")
-    print(f"{'data':>6} {'r':>5} {'compute/bare':>13} {'ref/compute':>12} {'render/pyvista':>15}")
+    print(f"{'data':>6} {'r':>5} {'compute/bare':>13} {'ref/compute':>12} {'render/pyvista':>15} "
+          f"{'render(texture)/pyvista':>24}")
     for x in ratios:
         print(f"{x['dataset']:>6} {x['r']:>5} {x['compute_over_bare']:>13.2f} "
-              f"{x['reference_over_compute']:>12.1f} {x['render_over_pyvista']:>15.2f}")
+              f"{x['reference_over_compute']:>12.1f} {x['render_over_pyvista']:>15.2f} "
+              f"{x['render_texture_over_pyvista']:>24.2f}")
     plot(rows, args.output / "vh_error_vs_time.png")
     return 0
 

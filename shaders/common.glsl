@@ -7,6 +7,7 @@
 //   INTERP_LINEAR  1 trilinear interpolation in the shader from texelFetch, 0 nearest
 //   HAS_NONFINITE  replace +-inf voxels by the ends of the value range before interpolating
 //   SHADING        headlight shading of the colour from a gradient texture (image passes only)
+//   HW_FILTER      trilinear filtering by the texture unit (image passes only)
 
 #if DATA_KIND == 1
 uniform usampler3D u_volume;
@@ -111,8 +112,19 @@ float lerp(float a, float b, float t) {
     return a * (1.0 - t) + b * t;
 }
 
+#if HW_FILTER
+// Image passes only (render(..., filtering="texture")): the texture unit's trilinear filter on
+// a normalized copy of the data. Faster on most hardware,
+// but its weights may have only 8 fractional bits, so histograms never use it.
+uniform sampler3D u_filtered;
+uniform vec2 u_filter_scale;  // value = texel * scale.x + scale.y
+#endif
+
 float interpolate(vec3 c) {
-#if INTERP_LINEAR
+#if HW_FILTER
+    return texture(u_filtered, (c + 0.5) / vec3(u_dims)).r * u_filter_scale.x
+           + (u_filter_scale.y - u_range.x);
+#elif INTERP_LINEAR
     ivec3 i0 = min(ivec3(floor(c)), u_dims - 2);
     vec3 f = c - vec3(i0);
     float c00 = lerp(fetch(i0), fetch(i0 + ivec3(1, 0, 0)), f.x);

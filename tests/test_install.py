@@ -83,7 +83,8 @@ def test_every_shader_compiles_on_this_driver(gl_context):
     from vdtf.gl.shaders import compute
 
     for kind in (0, 1, 2):
-        base = dict(DATA_KIND=kind, INTERP_LINEAR=1, HAS_NONFINITE=int(kind == 0), SHADING=0)
+        base = dict(DATA_KIND=kind, INTERP_LINEAR=1, HAS_NONFINITE=int(kind == 0), SHADING=0,
+                    HW_FILTER=0)
         for extra in ({"HISTOGRAM": 1, "SHARED_HIST": 1}, {"COLOR": 1}, {"BARE": 1},
                       {"WEIGHTS": 1, "HISTOGRAM": 1}, {"ADJOINT": 1, "SHARED_GRAD": 1},
                       {"ADJOINT": 1}):
@@ -104,5 +105,5 @@ def test_compile_error_names_the_file(gl_context):
         from vdtf.gl.shaders import compute
         compute(gl_context, "raycast.comp", defines={"DATA_KIND": 0, "INTERP_LINEAR": 1,
                                                       "HAS_NONFINITE": 0, "HISTOGRAM": 1,
-                                                      "SHADING": 0,
+                                                      "SHADING": 0, "HW_FILTER": 0,
                                                       "SHARED_HIST": 1})  # BINS missing

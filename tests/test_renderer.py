@@ -289,3 +289,20 @@ def test_early_ray_termination_bounds_the_alpha_error(renderer):
     assert vh.total == pytest.approx(full[..., 3].sum(), rel=1e-6)
     with pytest.raises(ValueError, match="min_transmittance"):
         renderer.render(vol, tf, cam, min_transmittance=1.0)
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.int16, np.float32])
+def test_texture_filtering_is_close_to_the_exact_image(renderer, dtype):
+    # the texture unit's trilinear filter (render only): the same picture up to its weight
+    # precision; the exact shader path is untouched
+    vol = vdtf.datasets.noise((24, 24, 24), seed=4, smoothness=3.0, dtype=dtype)
+    tf = vdtf.GaussianMixture([0.3, 0.6], [0.15, 0.1], [0.3, 0.5])
+    cam = vdtf.Camera.orbit(30, 20, size=(24, 24))
+    exact = renderer.render(vol, tf, cam, slices=48, bins=64)
+    fast = renderer.render(vol, tf, cam, slices=48, bins=64, filtering="texture")
+    assert renderer._filtered_tex is not None
+    assert np.abs(fast - exact).max() < 0.02
+    assert np.abs(fast[..., 3] - exact[..., 3]).mean() < 2e-3
+    np.testing.assert_allclose(renderer.render(vol, tf, cam, slices=48, bins=64), exact)
+    with pytest.raises(ValueError, match="filtering"):
+        renderer.render(vol, tf, cam, filtering="bilinear")

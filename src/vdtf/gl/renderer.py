@@ -33,6 +33,12 @@ __all__ = ["Renderer", "HISTOGRAM_METHODS", "RENDER_METHODS"]
 HISTOGRAM_METHODS = ("auto", "compute", "scatter", "gather")
 RENDER_METHODS = ("auto", "compute", "slices")
 
+_FILTER_FORMAT = {  # numpy dtype -> (normalized moderngl dtype, value per texel unit, offset)
+    np.dtype(np.uint8): ("f1", 255.0, 0.0), np.dtype(np.uint16): ("nu2", 65535.0, 0.0),
+    # int16 as offset binary in a unorm16 texture (snorm16 filters coarsely on llvmpipe)
+    np.dtype(np.int16): ("nu2", 65535.0, -32768.0), np.dtype(np.float32): ("f4", 1.0, 0.0),
+}
+FILTERINGS = ("shader", "texture")
 _TEX_FORMAT = {  # numpy dtype -> (moderngl dtype, DATA_KIND)
     np.dtype(np.uint8): ("u1", 1), np.dtype(np.uint16): ("u2", 1), np.dtype(np.uint32): ("u4", 1),
     np.dtype(np.int8): ("i1", 2), np.dtype(np.int16): ("i2", 2), np.dtype(np.int32): ("i4", 2),
@@ -188,6 +194,10 @@ class Renderer:
         self._volume_range = None  # the range the shaders use for a rebased upload
         self._gradient_tex = None
         self._gradient_key = None
+        self._filtered_tex = None
+        self._filtered = None
+        self._filtered_key = None
+        self._hw_scale = (1.0, 0.0)
         self._tables = {}
         self._buffers = {}
         self._targets = {}
@@ -222,7 +232,7 @@ class Renderer:
             self._default_fbo.use()  # never leave one of ours bound on a shared context
         except Exception:  # pragma: no cover
             pass
-        objs = [self._volume_tex, self._gradient_tex, self._poly_vbo]
+        objs = [self._volume_tex, self._gradient_tex, self._filtered_tex, self._poly_vbo]
         objs += list(self._poly_vao.values())
         objs += list(self._tables.values()) + list(self._buffers.values())
         for t in self._targets.values():
@@ -383,6 +393,31 @@ class Renderer:
         self._gradient_key = self._volume_key
         return tex
 
+    def _filtered_texture(self, volume):
+        """A normalized copy of the data that the texture unit can filter (``render(...,
+        filtering="texture")``), or ``None`` when the data has no such format (then the shader
+        interpolates). Made on first use and kept with the volume texture."""
+        if self._filtered_key == self._volume_key and self._filtered_key is not None:
+            return self._filtered
+        if self._filtered_tex is not None:
+            self._filtered_tex.release()
+        self._filtered_tex = None
+        self._filtered = None
+        self._filtered_key = self._volume_key
+        fmt = _FILTER_FORMAT.get(volume.data.dtype)
+        if fmt is None or volume.has_nonfinite or _rebase_on_upload(volume):
+            return None
+        nz, ny, nx = volume.shape
+        data = np.ascontiguousarray(volume.data)
+        if data.dtype == np.int16:
+            data = data.view(np.uint16) ^ np.uint16(0x8000)  # v + 32768, exactly
+        tex = self.ctx.texture3d((nx, ny, nz), 1, data=data.tobytes(), dtype=fmt[0], alignment=1)
+        tex.filter = (self.ctx.LINEAR, self.ctx.LINEAR)
+        tex.repeat_x = tex.repeat_y = tex.repeat_z = False
+        self._filtered_tex = tex
+        self._filtered = (tex, fmt[1], fmt[2])
+        return self._filtered
+
     def _table(self, name, values, components=1):
         values = np.ascontiguousarray(values, dtype=np.float32)
         n = values.shape[0]
@@ -424,7 +459,7 @@ class Renderer:
         self._upload_volume(volume)
         defines = dict(DATA_KIND=self._volume_kind, INTERP_LINEAR=int(interpolation == "linear"),
                        HAS_NONFINITE=int(bool(volume.has_nonfinite) and self._volume_kind == 0),
-                       SHADING=0)
+                       SHADING=0, HW_FILTER=0)
         return bins, plan, a, ext, defines
 
     def _set_uniforms(self, prog, volume, plan, bins, ext):
@@ -465,6 +500,9 @@ class Renderer:
         self._table("ext", np.minimum(ext, 3.0e38)).use(1)
         self._bind(prog, "u_ext", 1)
         self._bind(prog, "u_gradient", 7)
+        self._bind(prog, "u_filtered", 8)
+        if "u_filter_scale" in prog:
+            prog["u_filter_scale"].value = self._hw_scale
 
     @staticmethod
     def _bind(prog, name, unit):
@@ -891,7 +929,7 @@ class Renderer:
     @_current
     def render(self, volume, tf, camera, *, slices=256, colormap=None, bins=256,
                interpolation="linear", opacity_unit=None, background=None, shading=False,
-               min_transmittance=1e-6, method="auto"):
+               min_transmittance=1e-6, filtering="shader", method="auto"):
         """Render ``volume``; float32 ``(H, W, 4)`` premultiplied RGBA, row 0 at the top.
 
         Same keywords and result as :func:`vdtf.reference.render`. ``method="slices"`` draws
@@ -902,6 +940,12 @@ class Renderer:
         texture made (once per volume). A ray stops once its transmittance is at most
         ``min_transmittance`` (early ray termination, as in the reference: each pixel's
         alpha then falls short by at most that; 0 composites every sample).
+        ``filtering="texture"`` lets the texture unit do the trilinear interpolation (uint8,
+        uint16, int16 and finite float32 data; otherwise the shader interpolates): faster on
+        llvmpipe and most GPUs, but the filter's weights may have only 8 fractional bits, so
+        the image can differ from the reference's in samples near bin edges.
+        ``"shader"`` (default) interpolates exactly as :func:`vdtf.reference.render` and as
+        every histogram pass does.
         """
         from ..transfer import colormap_table
 
@@ -911,7 +955,15 @@ class Renderer:
                                                     interpolation, opacity_unit)
         colours = colormap_table(resolve_colormap(colormap, tf), bins)
         stop = check_min_transmittance(min_transmittance)
+        if filtering not in FILTERINGS:
+            raise ValueError(f"filtering must be one of {FILTERINGS}, got {filtering!r}")
         w, h = plan.camera.size
+        if filtering == "texture" and interpolation == "linear":
+            hw = self._filtered_texture(volume)
+            if hw is not None:
+                defines["HW_FILTER"] = 1
+                hw[0].use(8)
+                self._hw_scale = (hw[1], hw[2])
         if check_flag(shading, "shading"):
             defines["SHADING"] = 1
             self._gradient_texture(volume).use(7)
