@@ -1,0 +1,398 @@
+"""Fuzzing the public API with hypothesis (issue 6, "bad input").
+
+Each public function is called with a valid set of arguments in which one argument is replaced
+by a value drawn from a pool of awkward values (None, bools, huge and negative integers, NaN,
+±inf, strings, bytes, complex numbers, nested lists, arrays of every dtype and of 0 to 3
+dimensions with or without elements, plain objects). The call must either succeed with a
+valid result or raise ``ValueError``/``TypeError`` whose message names the argument: never
+another exception, a warning (warnings are errors in this test suite), a crash or a hang. GL
+calls must leave no GL error behind, and the renderer's caches of programs, tables, buffers and
+render targets must stay bounded however many bins and image sizes it sees.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import array_shapes, arrays
+
+import vdtf
+from vdtf import reference as ref
+
+ALLOWED = (ValueError, TypeError)
+GL_SETTINGS = settings(suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+DTYPES = [np.float32, np.float64, np.float16, np.int8, np.uint8, np.int16, np.uint16, np.int32,
+          np.int64, np.uint64, np.bool_, np.complex64]
+WEIRD = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-3, 3),
+    st.sampled_from([-(2 ** 63), 2 ** 31, 2 ** 63, 2 ** 70, 16385, 65537, 70000]),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([np.nan, np.inf, -np.inf, 1e308, -1e-320, 0.5, 2.5, -0.0]),
+    st.text(max_size=4),
+    st.binary(max_size=3),
+    st.complex_numbers(max_magnitude=2),
+    st.lists(st.one_of(st.floats(-2, 2), st.integers(-2, 2)), max_size=4).map(tuple),
+    st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=4),
+    arrays(st.sampled_from(DTYPES), array_shapes(min_dims=0, max_dims=3, min_side=0,
+                                                 max_side=3)),
+    st.sampled_from([object(), {}, {"type": "Nope"}, [[1, 2], [3]], (0, 0, 0), (1, 1, 1),
+                     "linear", "nearest", "viridis", "perspective", "orthographic", "compute",
+                     "scatter", "gather", "slices", np.int64(5), np.float32(0.25)]),
+)
+
+
+def _vol():
+    return vdtf.datasets.noise((6, 7, 8), seed=1, smoothness=1.0)
+
+
+TF = vdtf.GaussianMixture([0.3, 0.7], [0.1, 0.2], [0.5, 0.8])
+CAM = vdtf.Camera.orbit(30, 20, size=(5, 4))
+
+
+def _check_result(result):
+    """A successful call must return something sane."""
+    if isinstance(result, vdtf.VisibilityHistogram):
+        assert np.all(np.isfinite(result.values)) and np.all(result.values >= 0)
+    if isinstance(result, np.ndarray) and result.dtype.kind == "f":
+        assert np.all(np.isfinite(result))
+    if isinstance(result, ref.VisibilityGradient):
+        assert np.all(np.isfinite(result.grad_opacity)) and np.isfinite(result.value)
+
+
+def _call(fn, kwargs, arg, names=()):
+    try:
+        result = fn(**kwargs)
+    except ALLOWED as exc:
+        message = str(exc)
+        assert any(n in message for n in (arg,) + tuple(names)), \
+            f"{type(exc).__name__} for {arg}={kwargs[arg]!r} does not name it: {message}"
+        return None
+    _check_result(result)
+    return result
+
+
+# ---------------------------------------------------------------------- numpy-side API
+def _cases():
+    vol = _vol()
+    return {
+        "Volume": (vdtf.Volume, dict(data=np.ones((3, 3, 3), np.float32), spacing=(1, 1, 1),
+                                     origin=(0, 0, 0), value_range=None, name=None,
+                                     metadata=None), {}),
+        "GaussianMixture": (vdtf.GaussianMixture, dict(means=[0.5], sigmas=[0.1],
+                                                       amplitudes=[0.5], colormap=None), {}),
+        "PiecewiseLinear": (vdtf.PiecewiseLinear, dict(x=[0.0, 1.0], y=[0.0, 1.0]), {}),
+        "Box": (vdtf.Box, dict(lo=0.2, hi=0.6, amplitude=0.5), {}),
+        "Triangle": (vdtf.Triangle, dict(center=0.5, half_width=0.2, amplitude=0.5), {}),
+        "tf.opacity": (lambda bins: TF.opacity(bins), dict(bins=16), {}),
+        "tf.jacobian": (lambda bins: TF.jacobian(bins), dict(bins=16), {}),
+        "tf.with_params": (lambda theta: TF.with_params(theta), dict(theta=TF.params),
+                           {"theta": ("theta",)}),
+        "tf.from_json": (lambda s: vdtf.TransferFunction.from_json(s), dict(s=TF.to_json()), {}),
+        "tf.from_dict": (lambda d: vdtf.TransferFunction.from_dict(d), dict(d=TF.to_dict()),
+                         {"d": ("dict", "key", "type")}),
+        "add_component": (lambda mean, sigma, amplitude: TF.add_component(mean, sigma, amplitude),
+                          dict(mean=0.5, sigma=0.1, amplitude=0.5), {}),
+        "Camera.orbit": (vdtf.Camera.orbit, dict(azimuth=30, elevation=20, distance=None,
+                                                 projection="perspective", fov=30,
+                                                 size=(4, 4), height=None), {}),
+        "Camera.look_at": (vdtf.Camera.look_at, dict(eye=(0, -20, 0), target=(0, 0, 0),
+                                                     up=(0, 0, 1), projection="orthographic",
+                                                     height=None, fov=30, size=(4, 4)),
+                           {"eye": ("target",), "target": ("eye",), "up": ("view",)}),
+        "VisibilityHistogram": (vdtf.VisibilityHistogram,
+                                dict(values=np.ones(4), value_range=(0.0, 1.0)), {}),
+        "reference.visibility_histogram": (
+            ref.visibility_histogram,
+            dict(volume=vol, tf=TF, camera=CAM, bins=8, slices=4, interpolation="linear",
+                 opacity_unit=None, method=None), {}),
+        "reference.render": (
+            ref.render, dict(volume=vol, tf=TF, camera=CAM, slices=4, colormap=None, bins=8,
+                             interpolation="linear", opacity_unit=None, background=None,
+                             shading=False, min_transmittance=0.0),
+            {"colormap": ("colormap", "colour", "color")}),
+        "reference.visibility_gradient": (
+            ref.visibility_gradient,
+            dict(volume=vol, tf=TF, camera=CAM, importance=TF, normalized=True, bins=8, slices=4,
+                 interpolation="linear", opacity_unit=None), {"normalized": ()}),
+        "datasets.box": (vdtf.datasets.box, dict(shape=(4, 4, 4), value=1.0, background=0.0,
+                                                 margin=1, spacing=(1, 1, 1), origin=(0, 0, 0)),
+                         {}),
+        "datasets.noise": (vdtf.datasets.noise, dict(shape=(4, 4, 4), smoothness=1.0, seed=0),
+                           {}),
+        "datasets.shells": (vdtf.datasets.shells, dict(size=6, radii=(0.5,), values=(1.0,),
+                                                       background=0.0, smooth=0.0), {}),
+        "energy.evaluate": (
+            vdtf.energy.evaluate,
+            dict(volume=vol, tf=TF, camera=CAM, target=None, importance=None,
+                 weights=(0.5, 0.5, 1.0), bounds=None, gradient="adjoint", bins=8, slices=4),
+            {}),
+        "optimize": (
+            vdtf.optimize,
+            dict(volume=vol, tf0=TF, camera=CAM, weights=(0.5, 0.5, 1.0), method="cg",
+                 gradient="adjoint", options={"maxiter": 1}, bins=8, slices=4), {}),
+        "explore": (
+            vdtf.explore,
+            dict(volume=vol, tf=TF, camera=CAM, parameter=0, direction=1, step=None,
+                 max_steps=2, bins=8, slices=4), {}),
+    }
+
+
+CASES = _cases()
+# arguments whose awkward values legitimately mean something else (documented behaviour)
+SKIP = {("Volume", "name"), ("Volume", "metadata")}
+
+
+def _reals(value):
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):
+        return np.zeros(0)
+    return arr.astype(np.float64).ravel() if arr.dtype.kind in "biuf" else np.zeros(0)
+
+
+def _huge(limit):
+    return lambda v: bool(np.any(np.abs(_reals(v)) > limit))
+
+
+def _complex_array(v):
+    return isinstance(v, np.ndarray) and v.dtype.kind == "c"
+
+
+def _leave(limit=3e38):
+    """Leave out complex arrays (ComplexWarning) and reals beyond ``limit``."""
+    return lambda v: _complex_array(v) or _huge(limit)(v)
+
+
+# Known gaps in modules this suite does not own (reported, with the change wanted): for these
+# arguments a ValueError/TypeError is accepted even when its message does not name the
+# argument, and the values that raise something else are left out of the pool.
+KNOWN = {
+    # camera._projection: "projection not in _PROJECTIONS" with a numpy array
+    ("Camera.look_at", "projection"): None,
+    ("Camera.orbit", "projection"): None,
+    # histogram.VisibilityHistogram: np.array(values) / "lo, hi = value_range" unguarded
+    ("VisibilityHistogram", "values"): _leave(),
+    ("VisibilityHistogram", "value_range"): _leave(),
+    # datasets: float()/np.asarray of value, background, radii, values, smooth, seed unguarded;
+    # huge smoothing widths or sizes allocate without bound, huge values overflow float32 casts
+    ("datasets.box", "value"): _leave(),
+    ("datasets.box", "background"): _leave(),
+    ("datasets.noise", "seed"): _leave(),
+    ("datasets.noise", "smoothness"): _leave(1e3),
+    ("datasets.shells", "size"): _leave(2 ** 12),
+    ("datasets.shells", "radii"): _leave(),
+    ("datasets.shells", "values"): _leave(),
+    ("datasets.shells", "background"): _leave(),
+    ("datasets.shells", "smooth"): _leave(1e3),
+    # energy/optimize: "gradient not in (...)" with a numpy array; optimize says "tf" for tf0
+    ("energy.evaluate", "gradient"): None,
+    ("optimize", "gradient"): None,
+    ("optimize", "tf0"): None,
+    # transfer: opacity/jacobian accept any int bins and allocate that many positions
+    ("tf.opacity", "bins"): _huge(2 ** 20),
+    ("tf.jacobian", "bins"): _huge(2 ** 20),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+@given(data=st.data())
+def test_bad_arguments_are_refused_clearly(case, data):
+    fn, base, aliases = CASES[case]
+    arg = data.draw(st.sampled_from(sorted(a for a in base if (case, a) not in SKIP)), "arg")
+    value = data.draw(WEIRD, "value")
+    kwargs = dict(base, **{arg: value})
+    if (case, arg) in KNOWN:
+        leave_out = KNOWN[case, arg]
+        assume(leave_out is None or not leave_out(value))
+        try:
+            _check_result(fn(**kwargs))
+        except ALLOWED:
+            pass
+        return
+    _call(fn, kwargs, arg, aliases.get(arg, ()))
+
+
+@given(shape=array_shapes(min_dims=0, max_dims=5, min_side=0, max_side=4),
+       dtype=st.sampled_from(DTYPES + [np.str_, np.object_]))
+def test_volume_shapes_and_dtypes(shape, dtype):
+    # fewer than 2 voxels on an axis, not 3-D, complex or non-numeric: refused and explained;
+    # otherwise a Volume whose value range is finite and increasing
+    data = np.zeros(shape, dtype=dtype)
+    try:
+        vol = vdtf.Volume(data)
+    except ALLOWED as exc:
+        assert "data" in str(exc)
+        ok_shape = len(shape) == 3 and min(shape) >= 2
+        ok_dtype = np.dtype(dtype).kind in "biuf"
+        assert not (ok_shape and ok_dtype), str(exc)
+        return
+    lo, hi = vol.value_range
+    assert np.isfinite(lo) and np.isfinite(hi) and lo < hi
+    assert min(vol.shape) >= 2
+
+
+def test_read_refuses_bad_paths(tmp_path):
+    for path in (None, 3, b"\0", ["a"]):
+        with pytest.raises(TypeError, match="path"):
+            vdtf.read(path)
+    with pytest.raises(FileNotFoundError):
+        vdtf.read(tmp_path / "missing.vti")
+    with pytest.raises(ValueError, match="file type|suffix|format"):
+        vdtf.read(tmp_path / "volume.xyz")
+    raw = tmp_path / "v.raw"
+    raw.write_bytes(bytes(10))
+    with pytest.raises(ValueError, match="shape"):
+        vdtf.read(raw, dtype=np.uint8)
+    with pytest.raises(ValueError, match="shape|size|bytes"):
+        vdtf.read(raw, shape=(3, 3, 3), dtype=np.uint8)
+
+
+# ---------------------------------------------------------------------- GL API
+GL_CASES = {
+    "render": ("render", dict(slices=4, colormap=None, bins=8, interpolation="linear",
+                              opacity_unit=None, background=None, method="auto", shading=False,
+                              min_transmittance=0.0),
+               {"colormap": ("colormap", "colour", "color")}),
+    "visibility_histogram": ("visibility_histogram",
+                             dict(bins=8, slices=4, interpolation="linear", opacity_unit=None,
+                                  method="auto"), {}),
+    "visibility_gradient": ("visibility_gradient",
+                            dict(importance=TF, normalized=True, bins=8, slices=4,
+                                 interpolation="linear", opacity_unit=None), {"normalized": ()}),
+    "transmittance": ("transmittance", dict(slices=4, bins=8, interpolation="linear",
+                                            opacity_unit=None), {}),
+}
+GL_POSITIONAL = ("volume", "tf", "camera")
+
+
+def _max_cached():
+    from vdtf.gl.renderer import _MAX_CACHED
+
+    return _MAX_CACHED
+
+
+def _bounded(renderer):
+    _MAX_CACHED = _max_cached()
+    assert len(renderer._programs) <= _MAX_CACHED
+    assert len(renderer._tables) <= _MAX_CACHED
+    assert len(renderer._targets) <= _MAX_CACHED
+    assert len(renderer._buffers) <= 8
+    assert len(renderer._poly_vao) <= 2 * _MAX_CACHED
+
+
+@pytest.mark.parametrize("case", sorted(GL_CASES))
+@GL_SETTINGS
+@given(data=st.data())
+def test_gl_bad_arguments_are_refused_clearly(renderer, case, data):
+    name, base, aliases = GL_CASES[case]
+    vol = _vol()
+    full = dict(volume=vol, tf=TF, camera=CAM, **base)
+    arg = data.draw(st.sampled_from(sorted(full)), "arg")
+    value = data.draw(WEIRD, "value")
+    kwargs = dict(full, **{arg: value})
+    method = getattr(renderer, name)
+
+    def fn(volume, tf, camera, **kw):
+        return method(volume, tf, camera, **kw)
+
+    _call(fn, kwargs, arg, aliases.get(arg, ()))
+    assert renderer.ctx.error == "GL_NO_ERROR"
+    _bounded(renderer)
+
+
+@st.composite
+def gl_scenes(draw):
+    shape = tuple(draw(st.integers(2, 7)) for _ in range(3))
+    dtype = draw(st.sampled_from([np.uint8, np.uint16, np.int16, np.int32, np.float32,
+                                  np.float64, np.int64, np.bool_]))
+    rng = np.random.default_rng(draw(st.integers(0, 2 ** 16)))
+    raw = rng.random(shape)
+    if draw(st.booleans()):
+        raw[rng.random(shape) < 0.1] = 0.0
+    if np.dtype(dtype).kind == "f":
+        data = (raw * draw(st.sampled_from([1.0, 1e-30, 1e30, 1e6]))).astype(dtype)
+        if draw(st.booleans()):
+            data.reshape(-1)[rng.integers(0, data.size, 2)] = draw(
+                st.sampled_from([np.nan, np.inf, -np.inf]))
+    elif dtype is np.bool_:
+        data = raw > 0.5
+    else:
+        info = np.iinfo(dtype)
+        lo, hi = max(info.min, -(2 ** 40)), min(info.max, 2 ** 40)
+        data = (lo + raw * (hi - lo)).astype(dtype)
+    try:
+        vol = vdtf.Volume(data, spacing=tuple(draw(st.sampled_from([0.5, 1.0, 3.0]))
+                                              for _ in range(3)))
+    except ValueError:        # every voxel NaN/inf: refused, tested elsewhere
+        vol = vdtf.Volume(np.ones(shape, np.float32))
+    k = draw(st.integers(1, 4))
+    tf = vdtf.GaussianMixture(rng.uniform(-0.2, 1.2, k), rng.uniform(1e-3, 0.5, k),
+                              rng.uniform(0, 1, k))
+    cam = vdtf.Camera.orbit(draw(st.floats(-180, 180)), draw(st.floats(-90, 90)),
+                            projection=draw(st.sampled_from(["perspective", "orthographic"])),
+                            fov=draw(st.sampled_from([1.0, 30.0, 120.0])),
+                            size=(draw(st.integers(1, 24)), draw(st.integers(1, 24))))
+    bins = draw(st.sampled_from([2, 3, 16, 64, 255, 2048, 2049, 4096]))
+    slices = draw(st.integers(1, 40))
+    interpolation = draw(st.sampled_from(["linear", "nearest"]))
+    return vol, tf, cam, bins, slices, interpolation
+
+
+@settings(GL_SETTINGS, max_examples=30)
+@given(scene=gl_scenes(), method=st.sampled_from(["compute", "scatter", "gather"]))
+def test_gl_valid_variety(renderer, scene, method):
+    # Valid but varied input: every dtype, NaN/inf voxels, any view, bins on both sides of the
+    # shared-memory limit, images of one pixel and more. The VH is finite and non-negative, its
+    # total equals the rendered image's summed alpha (DESIGN §2) and the reference's (1e-3,
+    # float32 against float64), the gradient is finite, and the caches stay bounded.
+    vol, tf, cam, bins, slices, interpolation = scene
+    kw = dict(bins=bins, slices=slices, interpolation=interpolation)
+    vh = renderer.visibility_histogram(vol, tf, cam, method=method, **kw)
+    _check_result(vh)
+    img = renderer.render(vol, tf, cam, **kw)
+    assert img.shape == (cam.size[1], cam.size[0], 4) and np.all(np.isfinite(img))
+    alpha = float(img[..., 3].astype(np.float64).sum())
+    assert vh.total == pytest.approx(alpha, rel=1e-4, abs=1e-6)
+    expected = ref.visibility_histogram(vol, tf, cam, **kw)
+    assert vh.total == pytest.approx(expected.total, rel=1e-3, abs=1e-6)
+    g = renderer.visibility_gradient(vol, tf, cam, tf, **kw)
+    _check_result(g)
+    assert renderer.ctx.error == "GL_NO_ERROR"
+    _bounded(renderer)
+
+
+def test_gl_caches_stay_bounded_over_many_bins_and_sizes(renderer):
+    # 30 different bin counts and image sizes through every path (each bin count compiles its
+    # own compute programs): at most _MAX_CACHED programs, tables and targets are kept (least
+    # recently used go), buffers one per role
+    vol = _vol()
+    for i in range(30):
+        cam = vdtf.Camera.orbit(size=(3 + i % 17, 2 + i % 5))
+        bins = 2 + 7 * i
+        renderer.visibility_histogram(vol, TF, cam, bins=bins, slices=2, method="compute")
+        renderer.visibility_histogram(vol, TF, cam, bins=bins, slices=2, method="gather")
+        renderer.render(vol, TF, cam, bins=bins, slices=2, method="slices")
+        if i % 6 == 0:
+            renderer.visibility_histogram(vol, TF, cam, bins=bins, slices=2, method="scatter")
+            renderer.visibility_gradient(vol, TF, cam, TF, bins=bins, slices=2)
+        _bounded(renderer)
+    assert len(renderer._programs) == len(renderer._tables) == len(renderer._targets) \
+        == _max_cached()
+    assert renderer.ctx.error == "GL_NO_ERROR"
+    # and the renderer still gives the right answer afterwards
+    cam = vdtf.Camera.orbit(size=(6, 5))
+    expected = ref.visibility_histogram(vol, TF, cam, bins=16, slices=8)
+    for method in ("compute", "scatter", "gather"):
+        vh = renderer.visibility_histogram(vol, TF, cam, bins=16, slices=8, method=method)
+        assert np.abs(vh.values - expected.values).sum() <= 1e-3 * expected.total
+
+
+def test_renderer_constructor_arguments(gl_context):
+    for size in (0, -1, (0, 3), "big", 1.5, (3, 3, 3), 2 ** 40):
+        with pytest.raises(ALLOWED, match="size"):
+            vdtf.Renderer(size=size, context=gl_context)
+    with pytest.raises(ALLOWED, match="context"):
+        vdtf.Renderer(context="not a context")
