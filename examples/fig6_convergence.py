@@ -3,7 +3,7 @@
 Both optimizers start from the same transfer function on the built-in tooth and minimize the
 same energy (paper eq. 8, default weights β = (0.5, 0.5, 1)); the plot shows the energy of every
 iteration against the iteration number and against wall time, from
-:attr:`vdtf.optimize.OptimizeResult.history`. The paper saw conjugate gradients reach a good
+:attr:`vdtf.optimization.OptimizeResult.history`. The paper saw conjugate gradients reach a good
 solution in under 10 iterations and steepest descent need up to five times as many.
 
 Run::

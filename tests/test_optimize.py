@@ -15,7 +15,7 @@ from scipy.optimize import OptimizeWarning
 
 import vdtf
 from vdtf.energy import OPEN_BOUND_MARGIN, evaluate
-from vdtf.optimize import ExploreResult, OptimizeResult
+from vdtf.optimization import ExploreResult, OptimizeResult
 
 N = 24
 KW = dict(bins=64, slices=N)
@@ -429,3 +429,13 @@ def test_gpu_view_that_misses_the_volume(renderer, vol, tf):
     cam = vdtf.Camera.look_at((100, 100, 100), (200, 200, 200), size=(N, N))
     res = vdtf.optimize(vol, tf, cam, renderer=renderer, **KW)
     assert res.status == 4 and "nothing is visible" in res.message and res.fun == 0.0
+
+
+def test_optimize_stays_a_function_after_importing_the_module():
+    import importlib
+
+    import vdtf.optimization  # noqa: F401
+
+    importlib.import_module("vdtf.optimization")
+    assert callable(vdtf.optimize) and vdtf.optimize is vdtf.optimization.optimize
+    assert vdtf.explore is vdtf.optimization.explore

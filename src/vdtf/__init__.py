@@ -29,8 +29,9 @@ __version__ = "0.1.0"
 _LAZY = {
     "read": ("vdtf.io", "read"),
     "Renderer": ("vdtf.gl.renderer", "Renderer"),
-    "optimize": ("vdtf.optimize", "optimize"),
-    "explore": ("vdtf.optimize", "explore"),
+    "optimize": ("vdtf.optimization", "optimize"),
+    "explore": ("vdtf.optimization", "explore"),
+    "optimization": ("vdtf.optimization", None),
     "reference": ("vdtf.reference", None),
     "energy": ("vdtf.energy", None),
     "datasets": ("vdtf.datasets", None),

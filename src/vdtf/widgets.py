@@ -101,19 +101,9 @@ def open_renderer(renderer=None):
 
 
 def _optimizer():
-    """``(optimize, explore)`` from :mod:`vdtf.optimize`.
+    """``(optimize, explore)`` from :mod:`vdtf.optimization`."""
+    from .optimization import explore, optimize
 
-    Importing the submodule ``vdtf.optimize`` binds the package attribute ``vdtf.optimize`` to
-    the module, shadowing the function that ``vdtf/__init__.py`` exposes lazily under the same
-    name; re-resolve it so that ``vdtf.optimize(...)`` keeps working after the editor or the
-    command line ran.
-    """
-    import vdtf
-
-    from .optimize import explore, optimize
-
-    if not callable(vars(vdtf).get("optimize", optimize)):
-        vdtf.__getattr__("optimize")
     return optimize, explore
 
 
@@ -573,7 +563,7 @@ class TransferFunctionEditor:
         :func:`vdtf.optimize` (e.g. ``bounds=``, ``importance=``). With "opacities only" the
         means and widths are held by equal hard bounds, which needs a bounded scipy method:
         ``"L-BFGS-B"`` runs whatever the method control says. The progress bar follows the
-        iterations. Returns the :class:`~vdtf.optimize.OptimizeResult` (also
+        iterations. Returns the :class:`~vdtf.optimization.OptimizeResult` (also
         :attr:`last_result`).
         """
         optimize, _ = _optimizer()
@@ -620,7 +610,7 @@ class TransferFunctionEditor:
     def explore(self, parameter, direction=+1, **kwargs):
         """Run :func:`vdtf.explore` on one parameter (name like ``"amplitude[1]"`` or index).
 
-        Returns the :class:`~vdtf.optimize.ExploreResult` (also :attr:`last_result`).
+        Returns the :class:`~vdtf.optimization.ExploreResult` (also :attr:`last_result`).
         """
         _, explore = _optimizer()
 

@@ -34,9 +34,7 @@ from __future__ import annotations
 
 import math
 import numbers
-import sys
 import time
-import types
 import warnings
 
 import numpy as np
@@ -936,17 +934,3 @@ def explore(volume, tf, camera, *, parameter, direction=+1, step=None, max_steps
                          energies=energies,
                          steps=steps, nfev=obj.nfev, success=True, message=message,
                          terms=dict(e.terms), histogram=e.histogram, energy=e)
-
-
-
-class _CallableModule(types.ModuleType):
-    """``import vdtf.optimize`` binds the name ``vdtf.optimize`` to this module (the import
-    system sets the attribute on the package), which would hide the function of the same name
-    that ``vdtf`` exports; calling the module calls :func:`optimize`, so ``vdtf.optimize(...)``
-    works in either case."""
-
-    def __call__(self, *args, **kwargs):
-        return optimize(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
