@@ -278,10 +278,12 @@ def test_objective_counts_and_projection(vol, cam, tf):
     obj(tf.params)
     obj(tf.params, gradient=None)
     assert obj.nfev == 2 and obj.passes == 2
-    # projection: σ >= 1e-4 (open lower bound), amplitudes in [0, 1], means free
+    # projection: σ >= max(1e-4, half a bin) (open lower bound), amplitudes in [0, 1], means free
+    floor = max(energy.OPEN_BOUND_MARGIN, 0.5 / obj.bins)
     p = obj.project([-5.0, -1.0, 2.0, 0.5, 0.0, -0.1, 9.0, 3.0, 0.5])
-    np.testing.assert_array_equal(p, [-5.0, energy.OPEN_BOUND_MARGIN, 1.0, 0.5,
-                                      energy.OPEN_BOUND_MARGIN, 0.0, 9.0, 3.0, 0.5])
+    np.testing.assert_array_equal(p, [-5.0, floor, 1.0, 0.5, floor, 0.0, 9.0, 3.0, 0.5])
+    fine = Objective(vol, tf, cam, **dict(KW, bins=8192))
+    assert fine.project([0.5, 0.0, 0.5] * 3)[1] == energy.OPEN_BOUND_MARGIN
 
 
 # ---------------------------------------------------------------------------------------------

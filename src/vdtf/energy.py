@@ -44,8 +44,10 @@ __all__ = ["Energy", "Objective", "evaluate", "GRADIENTS", "OPEN_BOUND_MARGIN",
 #: Accepted values of ``gradient=``.
 GRADIENTS = ("adjoint", "fd", None)
 
-#: Parameters whose domain is open at the lower end (a Gaussian's ``σ > 0``) are kept at least
-#: this far above it by :meth:`Objective.project` (normalized value units).
+#: Parameters whose domain is open at the lower end (widths: a Gaussian's ``σ > 0``) are kept at
+#: least this far above it by :meth:`Objective.project` (normalized value units), and at least
+#: half a bin (``0.5/bins``): a bell narrower than that falls between the bin centres, where the
+#: opacity table is evaluated, and would vanish from the rendering.
 OPEN_BOUND_MARGIN = 1e-4
 
 #: Default relative finite-difference step on the float64 reference.
@@ -348,7 +350,7 @@ class Objective:
                 or not math.isfinite(fd_step) or not 0.0 < fd_step < 1.0):
             raise ValueError(f"fd_step must be a relative step in (0, 1), got {fd_step!r}")
         self.fd_step = float(fd_step)
-        self.domain = self._domain(tf)
+        self.domain = self._domain(tf, self.bins)
         self.nfev = 0
         self.passes = 0
         self.time = 0.0
@@ -366,19 +368,20 @@ class Objective:
         return self.tf.param_names
 
     @staticmethod
-    def _domain(tf):
+    def _domain(tf, bins):
         try:
-            lo, hi, lo_open = tf._param_domain()
+            lo, hi, lo_open = tf.param_domain()
         except (AttributeError, NotImplementedError):
             p = tf.n_params
             return np.full(p, -np.inf), np.full(p, np.inf)
         lo = np.array(lo, dtype=np.float64)
         hi = np.array(hi, dtype=np.float64)
-        lo = np.where(np.asarray(lo_open, dtype=bool), lo + OPEN_BOUND_MARGIN, lo)
+        margin = max(OPEN_BOUND_MARGIN, 0.5 / bins)
+        lo = np.where(np.asarray(lo_open, dtype=bool), lo + margin, lo)
         return lo, hi
 
     def project(self, theta):
-        """Clip ``θ`` onto the parameters' domain (``σ >= 1e-4``, amplitudes in ``[0, 1]``,
+        """Clip ``θ`` onto the parameters' domain (``σ >= max(1e-4, 0.5/bins)``, amplitudes in ``[0, 1]``,
         means free for a Gaussian mixture); see :data:`OPEN_BOUND_MARGIN`."""
         lo, hi = self.domain
         return np.clip(np.asarray(theta, dtype=np.float64), lo, hi)

@@ -19,7 +19,7 @@ own CG.
 
 Domain: a Gaussian's width must stay positive and its amplitude in ``[0, 1]`` whatever the
 step. ``"sd"`` and ``"cg"`` keep ``θ`` there by *projection*: every trial point of the line
-search is ``P(θ + γ·d)``, the parameters clipped onto the domain (``σ >= 1e-4``, amplitudes in
+search is ``P(θ + γ·d)``, the parameters clipped onto the domain (``σ >= max(1e-4, 0.5/bins)``, amplitudes in
 ``[0, 1]``, means free; :meth:`vdtf.energy.Objective.project`), and the search direction uses
 the projected gradient (components that push a parameter out through the edge it sits on are
 zeroed). The soft bounds ``[θmin, θmax]`` of E_C are *not* enforced: E_C pulls back.

@@ -328,6 +328,15 @@ class TransferFunction(abc.ABC):
     def _param_domain(self):
         """(lo, hi, lo_open): arrays (P,) describing where each θ_i is valid."""
 
+    def param_domain(self):
+        """Where each parameter is valid: ``(lo, hi, lo_open)``, arrays ``(P,)``.
+
+        ``θ_i`` must lie in ``[lo_i, hi_i]``, and strictly above ``lo_i`` where ``lo_open_i``
+        (a width must be > 0). :meth:`with_params` rejects anything outside;
+        optimizers project onto it.
+        """
+        return self._param_domain()
+
     @abc.abstractmethod
     def default_bounds(self):
         """Box bounds ``(lo, hi)`` for optimization, each float64 ``(P,)``."""
