@@ -278,3 +278,13 @@ def test_bad_input_messages():
         vdtf.Camera.look_at((1, 1, 1), (1, 1, 1))
     with pytest.raises(ValueError, match="parallel"):
         vdtf.Camera.look_at((0, 0, 5), (0, 0, 0), up=(0, 0, 1))
+
+
+def test_gradient_when_almost_nothing_is_visible():
+    # a total of ~1e-308 pixels: 1/total overflows; treated as nothing visible (value 0, grad 0)
+    vol = vdtf.datasets.noise((8, 8, 8), seed=1)
+    cam = vdtf.Camera.orbit(size=(8, 8))
+    table = np.zeros(16)
+    table[8] = 1e-310
+    g = ref.visibility_gradient(vol, table, cam, np.ones(16), bins=16, slices=8)
+    assert g.value == 0.0 and np.all(g.grad_opacity == 0.0) and not g.info["visible"]

@@ -401,7 +401,7 @@ def visibility_gradient(volume, tf, camera, importance, *, normalized=True, bins
                                info=_info(plan, count, interpolation))
     total = float(vh.sum())
     if normalized:
-        if total <= 0.0:
+        if not total > 0.0 or not np.isfinite(1.0 / total):  # nothing (measurably) visible
             return VisibilityGradient(hist, 0.0, np.zeros(bins), True, {"visible": False})
         ibar = float(imp @ vh) / total
         w = (imp - ibar) / total

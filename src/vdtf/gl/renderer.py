@@ -1017,7 +1017,7 @@ class Renderer:
                                                         "renderer": self.renderer_string})
         total = float(vh.sum())
         if normalized:
-            if total <= 0.0:
+            if not total > 0.0 or not np.isfinite(1.0 / total):  # nothing (measurably) visible
                 return VisibilityGradient(hist, 0.0, np.zeros(bins), True, {"visible": False})
             ibar = float(imp @ vh) / total
             w = (imp - ibar) / total
