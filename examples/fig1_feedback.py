@@ -15,52 +15,35 @@ synthetic stand-in)::
     python examples/fig1_feedback.py --output out/fig1
 """
 
-import argparse
 import sys
-import time
-from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 
+import _common  # noqa: E402
 import vdtf  # noqa: E402
-from vdtf import plot  # noqa: E402
 from vdtf.cli import default_tf  # noqa: E402
-from vdtf.widgets import open_renderer  # noqa: E402
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--size", type=int, default=256, help="image width and height (pixels)")
-    p.add_argument("--slices", type=int, default=256, help="view-aligned slices")
-    p.add_argument("--bins", type=int, default=128, help="histogram bins")
-    p.add_argument("--maxiter", type=int, default=30, help="optimizer iterations")
-    p.add_argument("--renderer", choices=("auto", "gpu", "reference"), default="auto")
-    p.add_argument("--output", default="out", help="folder for the PNG files")
+    p = _common.parser(__doc__)
     return p.parse_args(argv)
 
 
 def foot():
-    try:
-        return vdtf.datasets.load_shared("foot")
-    except FileNotFoundError as exc:
-        print(f"note: {exc}; using a synthetic stand-in (skin, flesh and bone shells)")
-        vol = vdtf.datasets.shells(64, radii=(0.25, 0.7, 0.9), values=(0.75, 0.3, 0.13),
-                                   smooth=1.0)
-        vol.name = "foot (synthetic stand-in)"
-        return vol
+    return _common.shared_or(
+        "foot", lambda: vdtf.datasets.shells(64, radii=(0.25, 0.7, 0.9),
+                                             values=(0.75, 0.3, 0.13), smooth=1.0),
+        note="a synthetic stand-in (skin, flesh and bone shells)")
 
 
 def main(argv=None):
     args = parse_args(argv)
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    renderer, owned, description = open_renderer(args.renderer)
-    engine = renderer if renderer is not None else vdtf.reference
-    kw = dict(bins=args.bins, slices=args.slices)
-    t0 = time.perf_counter()
+    run = _common.Run(args)
+    renderer = run.renderer
+    engine = run.engine
+    kw = run.kw
     panels = []
 
     # (a), (b): the foot, by hand
@@ -100,13 +83,7 @@ def main(argv=None):
     print(f"(c→d) tooth: peak opacities {tf.amplitudes.round(2).tolist()} -> "
           f"{res.tf.amplitudes.round(2).tolist()} in {res.nit} iterations")
 
-    fig = plot.plot_panels(panels, ncols=2, fig=plot.figure(), panel_size=(7.0, 2.8),
-                           title="Visibility histograms as feedback (Correa & Ma 2009, Fig. 1)")
-    path = out / "fig1_feedback.png"
-    fig.savefig(path, dpi=90)
-    if owned:
-        renderer.release()
-    print(f"wrote {path} ({description}, {time.perf_counter() - t0:.1f} s)")
+    run.save_panels(panels, "Visibility histograms as feedback (Correa & Ma 2009, Fig. 1)", "fig1_feedback.png")
     return 0
 
 

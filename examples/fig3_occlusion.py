@@ -17,39 +17,19 @@ stand-ins)::
     python examples/fig3_occlusion.py --output out/fig3
 """
 
-import argparse
 import sys
-import time
-from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 
+import _common  # noqa: E402
 import vdtf  # noqa: E402
-from vdtf import plot  # noqa: E402
-from vdtf.widgets import open_renderer  # noqa: E402
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--size", type=int, default=256, help="image width and height (pixels)")
-    p.add_argument("--slices", type=int, default=256, help="view-aligned slices")
-    p.add_argument("--bins", type=int, default=128, help="histogram bins")
-    p.add_argument("--renderer", choices=("auto", "gpu", "reference"), default="auto")
-    p.add_argument("--output", default="out", help="folder for the PNG files")
+    p = _common.parser(__doc__)
     return p.parse_args(argv)
-
-
-def load(name, stand_in):
-    try:
-        return vdtf.datasets.load_shared(name)
-    except FileNotFoundError as exc:
-        print(f"note: {exc}; using a synthetic stand-in")
-        vol = stand_in()
-        vol.name = f"{name} (synthetic stand-in)"
-        return vol
 
 
 def intervals(tf, volume):
@@ -61,16 +41,13 @@ def intervals(tf, volume):
 
 def main(argv=None):
     args = parse_args(argv)
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    renderer, owned, description = open_renderer(args.renderer)
-    engine = renderer if renderer is not None else vdtf.reference
-    kw = dict(bins=args.bins, slices=args.slices)
-    t0 = time.perf_counter()
+    run = _common.Run(args)
+    engine = run.engine
+    kw = run.kw
 
-    foot = load("foot", lambda: vdtf.datasets.shells(64, radii=(0.25, 0.7, 0.9),
+    foot = _common.shared_or("foot", lambda: vdtf.datasets.shells(64, radii=(0.25, 0.7, 0.9),
                                                      values=(0.75, 0.3, 0.13), smooth=1.0))
-    hydrogen = load("hydrogen", lambda: vdtf.datasets.shells(64, radii=(0.2, 0.45, 0.7, 0.95),
+    hydrogen = _common.shared_or("hydrogen", lambda: vdtf.datasets.shells(64, radii=(0.2, 0.45, 0.7, 0.95),
                                                              values=(0.75, 0.55, 0.35, 0.15),
                                                              smooth=2.0))
     cases = [
@@ -101,13 +78,7 @@ def main(argv=None):
         print(f"({tag}) {vol.name}: cutting the {what} to 1/10 makes the other intervals "
               f"{gain:.1f}× more visible ({seen[0]:.0f} -> {seen[1]:.0f} pixels)")
 
-    fig = plot.plot_panels(panels, ncols=2, fig=plot.figure(), panel_size=(7.0, 2.8),
-                           title="Occlusion signatures (Correa & Ma 2009, Fig. 3)")
-    path = out / "fig3_occlusion.png"
-    fig.savefig(path, dpi=90)
-    if owned:
-        renderer.release()
-    print(f"wrote {path} ({description}, {time.perf_counter() - t0:.1f} s)")
+    run.save_panels(panels, "Occlusion signatures (Correa & Ma 2009, Fig. 3)", "fig3_occlusion.png")
     return 0
 
 

@@ -11,30 +11,20 @@ Run::
     python examples/fig6_convergence.py --output out/fig6
 """
 
-import argparse
 import sys
-import time
-from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 
+import _common  # noqa: E402
 import vdtf  # noqa: E402
 from vdtf import plot  # noqa: E402
 from vdtf.cli import default_tf  # noqa: E402
-from vdtf.widgets import open_renderer  # noqa: E402
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--size", type=int, default=128, help="image width and height (pixels)")
-    p.add_argument("--slices", type=int, default=128, help="view-aligned slices")
-    p.add_argument("--bins", type=int, default=128, help="histogram bins")
-    p.add_argument("--maxiter", type=int, default=50, help="iterations of each method")
-    p.add_argument("--renderer", choices=("auto", "gpu", "reference"), default="auto")
-    p.add_argument("--output", default="out", help="folder for the PNG files")
+    p = _common.parser(__doc__, size=128, slices=128, maxiter=50)
     return p.parse_args(argv)
 
 
@@ -48,10 +38,8 @@ def iterations_to_within(history, best, rel=0.01):
 
 def main(argv=None):
     args = parse_args(argv)
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    renderer, owned, description = open_renderer(args.renderer)
-    t0 = time.perf_counter()
+    run = _common.Run(args)
+    renderer = run.renderer
     vol = vdtf.datasets.tooth()
     tf = default_tf(vol)
     cam = vdtf.Camera.orbit(30, 20, size=(args.size, args.size))
@@ -74,11 +62,7 @@ def main(argv=None):
         a.axhline(best, color="0.5", linewidth=0.8, linestyle=":")
     fig.suptitle("Convergence: steepest descent vs conjugate gradients "
                  "(Correa & Ma 2009, Fig. 6)")
-    path = out / "fig6_convergence.png"
-    fig.savefig(path, dpi=90)
-    if owned:
-        renderer.release()
-    print(f"wrote {path} ({description}, {time.perf_counter() - t0:.1f} s)")
+    run.save(fig, "fig6_convergence.png")
     return 0
 
 

@@ -17,10 +17,7 @@ Run from the repository root::
     python examples/fig8_flow.py --output out/fig8
 """
 
-import argparse
 import sys
-import time
-from pathlib import Path
 
 import matplotlib
 
@@ -28,20 +25,13 @@ matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
 
+import _common  # noqa: E402
 import vdtf  # noqa: E402
 from vdtf import plot  # noqa: E402
-from vdtf.widgets import open_renderer  # noqa: E402
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--size", type=int, default=256, help="image width and height (pixels)")
-    p.add_argument("--slices", type=int, default=256, help="view-aligned slices")
-    p.add_argument("--bins", type=int, default=128, help="histogram bins")
-    p.add_argument("--maxiter", type=int, default=30, help="optimizer iterations")
-    p.add_argument("--renderer", choices=("auto", "gpu", "reference"), default="auto")
-    p.add_argument("--output", default="out", help="folder for the PNG files")
+    p = _common.parser(__doc__)
     return p.parse_args(argv)
 
 
@@ -64,12 +54,10 @@ def flow():
 
 def main(argv=None):
     args = parse_args(argv)
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    renderer, owned, description = open_renderer(args.renderer)
-    engine = renderer if renderer is not None else vdtf.reference
-    kw = dict(bins=args.bins, slices=args.slices)
-    t0 = time.perf_counter()
+    run = _common.Run(args)
+    renderer = run.renderer
+    engine = run.engine
+    kw = run.kw
     vol, cam = flow()
     cam = cam.with_size((args.size, args.size))
     means = np.linspace(0.3, 0.75, 6)                  # evenly along the speeds above the bulk
@@ -104,11 +92,7 @@ def main(argv=None):
     fig = plot.plot_panels(panels, ncols=1, fig=plot.figure(), panel_size=(7.5, 2.8),
                            title=f"{vol.name}: classification of a flow "
                                  "(Correa & Ma 2009, Fig. 8)")
-    path = out / "fig8_flow.png"
-    fig.savefig(path, dpi=90)
-    if owned:
-        renderer.release()
-    print(f"wrote {path} ({description}, {time.perf_counter() - t0:.1f} s)")
+    run.save(fig, "fig8_flow.png")
     return 0
 
 

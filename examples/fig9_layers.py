@@ -23,10 +23,7 @@ Run::
     python examples/fig9_layers.py --output out/fig9
 """
 
-import argparse
 import sys
-import time
-from pathlib import Path
 
 import matplotlib
 
@@ -35,23 +32,15 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from scipy import ndimage  # noqa: E402
 
+import _common  # noqa: E402
 import vdtf  # noqa: E402
-from vdtf import plot  # noqa: E402
-from vdtf.widgets import open_renderer  # noqa: E402
 
 VALUES = (0.2, 0.4, 0.6, 0.8, 1.0)         # outer → inner
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--size", type=int, default=256, help="image width and height (pixels)")
-    p.add_argument("--slices", type=int, default=256, help="view-aligned slices")
-    p.add_argument("--bins", type=int, default=128, help="histogram bins")
+    p = _common.parser(__doc__)
     p.add_argument("--grid", type=int, default=64, help="voxels per axis of the phantom")
-    p.add_argument("--maxiter", type=int, default=30, help="optimizer iterations")
-    p.add_argument("--renderer", choices=("auto", "gpu", "reference"), default="auto")
-    p.add_argument("--output", default="out", help="folder for the PNG files")
     return p.parse_args(argv)
 
 
@@ -70,12 +59,10 @@ def layered_shells(n=64):
 
 def main(argv=None):
     args = parse_args(argv)
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    renderer, owned, description = open_renderer(args.renderer)
-    engine = renderer if renderer is not None else vdtf.reference
-    kw = dict(bins=args.bins, slices=args.slices)
-    t0 = time.perf_counter()
+    run = _common.Run(args)
+    renderer = run.renderer
+    engine = run.engine
+    kw = run.kw
     vol = layered_shells(args.grid)
     size = (args.size, args.size)
     deep = vdtf.Camera.orbit(180, 15, size=size)     # the core under thick layers
@@ -122,13 +109,7 @@ def main(argv=None):
           f"exploring, {inner(res_d.histogram):.0%} after raising the blue layer from "
           f"{res_d.start:.3f} to {res_d.value:.3f}")
 
-    fig = plot.plot_panels(panels, ncols=2, fig=plot.figure(), panel_size=(7.0, 2.8),
-                           title="Layered shells (a stand-in for the paper's supernova, Fig. 9)")
-    path = out / "fig9_layers.png"
-    fig.savefig(path, dpi=90)
-    if owned:
-        renderer.release()
-    print(f"wrote {path} ({description}, {time.perf_counter() - t0:.1f} s)")
+    run.save_panels(panels, "Layered shells (a stand-in for the paper's supernova, Fig. 9)", "fig9_layers.png")
     return 0
 
 

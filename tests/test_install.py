@@ -88,7 +88,6 @@ def test_every_shader_compiles_on_this_driver(gl_context):
         for extra in ({"HISTOGRAM": 1, "SHARED_HIST": 1}, {"COLOR": 1}, {"BARE": 1},
                       {"WEIGHTS": 1, "HISTOGRAM": 1}, {"ADJOINT": 1, "SHARED_GRAD": 1},
                       {"ADJOINT": 1}):
-            from vdtf.gl.shaders import compute
             compute(gl_context, "raycast.comp", defines=dict(base, BINS=32, **extra)).release()
         compute(gl_context, "raycast.comp",
                 defines=dict(base, BINS=32, COLOR=1, SHADING=1)).release()

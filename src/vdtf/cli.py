@@ -501,7 +501,7 @@ def _cmd_demo(args):
          f"  optimized:  {res.tf}",
          f"  energy {e0:.5g} -> {res.fun:.5g} in {res.nit} iterations ({res.method}, "
          f"fit {args.fit}, β = {tuple(args.weights)}, {t_opt:.2f} s)",
-         f"  share of the visibility per Gaussian (value: share)",
+         "  share of the visibility per Gaussian (value: share)",
          f"    before: {_share_text(vh0, tf)}",
          f"    after:  {_share_text(vh1, res.tf)}",
          f"  wrote {len(files) + 1} files to {outdir}/ (before.png, after.png, vh_before.png, "
