@@ -680,7 +680,7 @@ class Renderer:
         key = ("pingpong", size, color, samples)
         objs = self._targets.pop(key, None)
         if objs is None:
-            comps = 4 if color else 1
+            comps = 4 if color else 2  # (rgb, T), or (tau, its compensation)
             t0, t1 = (self.ctx.texture(size, comps, dtype="f4") for _ in range(2))
             st = self.ctx.texture(size, 2, dtype="f4") if samples else None
             for t in (t0, t1, st):
@@ -711,7 +711,7 @@ class Renderer:
         w, h = cam.size
         samples = consumer is not None
         t0, t1, st, fb0, fb1, sfb = self._pingpong((w, h), color is not None, samples)
-        init = (0.0, 0.0, 0.0, 1.0) if color is not None else (1.0, 0.0, 0.0, 0.0)
+        init = (0.0, 0.0, 0.0, 1.0) if color is not None else (0.0, 0.0, 0.0, 0.0)
         for fb in (fb0, fb1):
             fb.use()
             fb.clear(*init)
