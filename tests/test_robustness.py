@@ -303,6 +303,20 @@ def test_many_slices_through_a_uniform_medium(renderer, a_background):
     assert rel_l1(vh, expected) <= 1e-5
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["scatter", "gather"])
+def test_many_slices_on_the_slice_path(renderer, method):
+    # The same 8192 slices on the ping-pong path (about 3 s each on llvmpipe, the per-slice
+    # passes dominate): it carries the optical depth compensated too, so it stays within 1e-5
+    # (with T itself in the float32 texture it drifted to 4.2e-4).
+    vol = _columns_volume()
+    table = opacity_table(8, b2=1e-4, b6=0.95)
+    kw = dict(bins=8, slices=8192, interpolation="nearest")
+    expected = ref.visibility_histogram(vol, table, _face_on(8, rows=1), **kw).values * 8
+    vh = renderer.visibility_histogram(vol, table, _face_on(8), method=method, **kw)
+    assert rel_l1(vh, expected) <= 1e-5
+
+
 # ---------------------------------------------------------------------- data
 def test_constant_volume_falls_in_bin_zero(renderer):
     # All voxels equal: the default range is (c, c + 1), every sample normalizes to 0 and lands
