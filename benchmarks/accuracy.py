@@ -83,9 +83,9 @@ def smooth(shape=(14, 16, 18), seed=4, dtype=np.float32):
 
 
 def versus_reference(r, group, case, vol, tf, cam, *, methods=METHODS, interpolation="nearest",
-                     bins=32, slices=32, expected=None, repeat=True):
+                     bins=32, slices=32, expected=None, repeat=True, ref_seconds=None):
     kw = dict(bins=bins, slices=slices, interpolation=interpolation)
-    ref_s = None
+    ref_s = ref_seconds
     if expected is None:
         expected, ref_s = once(lambda: ref.visibility_histogram(vol, tf, cam, **kw))
     for m in methods:
@@ -221,8 +221,7 @@ def case_accumulation(r, large):
         big = size * slices >= 1024 * 2048
         versus_reference(r, "accumulate", f"tiny+large {size}² x {slices}", vol, t,
                          face_on(size), methods=methods, bins=8, slices=slices,
-                         expected=expected, repeat=not big)
-        ROWS[-1]["ref_seconds"] = ref_s
+                         expected=expected, repeat=not big, ref_seconds=ref_s)
     for a in (1e-4, 0.1):
         t = table(8, b2=a, b6=0.95)
         kw = dict(bins=8, slices=8192, interpolation="nearest")
