@@ -10,7 +10,8 @@
 //              the adjoint pass
 //   ADJOINT    walk back to front, scatter dL/dtau_k * dtau_k/dA[b_k] into per-workgroup float
 //              histograms
-//   BARE       composite only, write the transmittance (the benchmark's lower bound)
+//   BARE       sample, classify and composite only: write the transmittance and the summed
+//              visibility (the benchmark's lower bound for a histogram pass)
 //   SHARED_HIST accumulate the histogram per workgroup in shared memory, then flush
 //   SHARED_GRAD accumulate the gradient per workgroup in shared memory, one copy per workgroup
 #extension GL_NV_shader_atomic_float : enable
@@ -31,7 +32,7 @@ layout(std430, binding = 1) buffer Image { vec4 g_image[]; };
 uniform sampler2D u_colors;   // (bins x 1) RGBA32F colour table
 #endif
 #ifdef BARE
-layout(std430, binding = 1) buffer Trans { float g_trans[]; };
+layout(std430, binding = 1) buffer Trans { vec2 g_trans[]; };  // (T, sum of c)
 #endif
 #if defined(WEIGHTS) || defined(ADJOINT)
 layout(std430, binding = 2) buffer PixelSums { vec2 g_sums[]; };  // (sum e, last k)
@@ -191,7 +192,7 @@ void main() {
         g_image[pix] = vec4(rgb, alpha);
 #endif
 #ifdef BARE
-        g_trans[pix] = T;
+        g_trans[pix] = vec2(T, alpha);
 #endif
 #ifdef WEIGHTS
         g_sums[pix] = vec2(tau_sum, float(k_last));

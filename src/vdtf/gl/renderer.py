@@ -541,6 +541,13 @@ class Renderer:
             d["BARE"] = 1
         prog = self._program("raycast.comp", **d)
         self._set_uniforms(prog, volume, plan, bins, ext)
+        shift = _fixed_shift(plan, ext) if (histogram or bare) else 0
+        scale = 2.0 ** (48 + shift)
+        if histogram or bare:
+            # Histogram passes stop a ray once T < half a fixed-point unit: every later
+            # contribution is at most T, so it would round to nothing (the current run's sum
+            # may move by one unit, 2^-48 pixel). The bare pass stops at the same samples.
+            min_transmittance = max(min_transmittance, 0.5 / scale)
         if "u_min_transmittance" in prog:
             prog["u_min_transmittance"].value = min_transmittance
         out = {}
@@ -548,15 +555,14 @@ class Renderer:
             hist = self._buffer("hist", 12 * bins)
             hist.clear()
             hist.bind_to_storage_buffer(0)
-            shift = _fixed_shift(plan, ext)
-            prog["u_fixed_scale"].value = 2.0 ** (48 + shift)
+            prog["u_fixed_scale"].value = scale
         if color is not None:
             img = self._buffer("image", 16 * w * h)
             img.bind_to_storage_buffer(1)
             self._table("colors", np.column_stack([color, np.ones(bins)]), 4).use(2)
             self._bind(prog, "u_colors", 2)
         if bare:
-            tb = self._buffer("trans", 4 * w * h)
+            tb = self._buffer("trans", 8 * w * h)
             tb.bind_to_storage_buffer(1)
         if weights is not None or adjoint is not None:
             sums = self._buffer("sums", 8 * w * h)
@@ -582,7 +588,7 @@ class Renderer:
                 else np.zeros((h, w, 4), np.float32)
         if bare:
             out["transmittance"] = self._image_from_rows(
-                np.frombuffer(tb.read(size=4 * w * h), dtype=np.float32), w, h, 1)[..., 0]
+                np.frombuffer(tb.read(size=8 * w * h), dtype=np.float32), w, h, 2)[..., 0]
         if weights is not None:
             s = np.frombuffer(sums.read(size=8 * w * h), dtype=np.float32).reshape(-1, 2)
             out["sums"] = s if not plan.empty else np.zeros((w * h, 2), np.float32)
