@@ -70,7 +70,14 @@ class _GLSession:
         if self.ctx is not None:
             self.ctx.__enter__()
             if self.handle is None or current_egl_context() == self.handle:
-                return self
+                try:
+                    self.probe.read()  # the EGL display may be gone although we are current
+                    # errors raised on our context by code outside the GL tests (VTK drawing
+                    # while it was current); every GL test's own errors are checked at teardown
+                    self.ctx.error
+                    return self
+                except Exception:
+                    pass
         try:
             self.ctx = create_context()
         except GLUnavailableError as exc:
@@ -80,6 +87,7 @@ class _GLSession:
         self.ctx.__enter__()
         self.handle = current_egl_context() or None
         self.renderer = vdtf.Renderer(context=self.ctx)
+        self.probe = self.ctx.buffer(reserve=4)
         if self.handle is not None and current_egl_context() != self.handle:
             pytest.fail("a new OpenGL context could not be made current")
         self.ctx.error  # a context made while VTK's is alive may start with a stale error flag

@@ -1,5 +1,6 @@
 """vdtf.interop: transfer functions to and from VTK, pyvista and ParaView, checked by rendering."""
 
+import gc
 import json
 
 import numpy as np
@@ -162,6 +163,10 @@ def _pyvista_alpha(volume, tf, camera):
         shot = plotter.screenshot(transparent_background=True, return_img=True)
     finally:
         plotter.close()
+        # VTK tears the shared EGL display down when its window is finalized: let that happen
+        # here, not in the middle of a later GL test (the GL fixtures then start over)
+        del plotter
+        gc.collect()
     assert shot.shape == (h, w, 4)
     return shot[..., 3] / 255.0
 

@@ -309,6 +309,8 @@ def test_survives_a_pyvista_plotter_in_the_same_process():
             warnings.simplefilter("always")
             during = r.visibility_histogram(vol, TF, cam, bins=16, slices=16)
         pl.close()
+        del pl
+        gc.collect()  # VTK finalizes its window (and the EGL display) here, not later
         np.testing.assert_array_equal(during.values, before.values)
         assert any("context was lost" in str(w.message) for w in caught)
 
