@@ -228,8 +228,14 @@ class Renderer:
             self.ctx.__enter__()
         except Exception:  # pragma: no cover - context already gone
             pass
+        # glcontext ignores a failed eglMakeCurrent: when our context cannot be made current (its
+        # EGL display was torn down, e.g. by VTK) its objects died with it, and releasing them
+        # now would delete those of whichever context is current that happen to share the names
+        handle = getattr(self, "_egl_handle", None)
+        alive = handle is None or current_egl_context() == handle
         try:
-            self._default_fbo.use()  # never leave one of ours bound on a shared context
+            if alive:
+                self._default_fbo.use()  # never leave one of ours bound on a shared context
         except Exception:  # pragma: no cover
             pass
         objs = [self._volume_tex, self._gradient_tex, self._filtered_tex, self._poly_vbo]
@@ -239,7 +245,7 @@ class Renderer:
             objs += list(t) if isinstance(t, tuple) else [t]
         objs += list(self._programs.values())
         for obj in objs:
-            if obj is not None:
+            if obj is not None and alive:
                 try:
                     obj.release()
                 except Exception:  # pragma: no cover - best effort at teardown
