@@ -170,9 +170,6 @@ def _leave(limit=3e38):
 # arguments a ValueError/TypeError is accepted even when its message does not name the
 # argument, and the values that raise something else are left out of the pool.
 KNOWN = {
-    # camera._projection: "projection not in _PROJECTIONS" with a numpy array
-    ("Camera.look_at", "projection"): None,
-    ("Camera.orbit", "projection"): None,
     # histogram.VisibilityHistogram: np.array(values) / "lo, hi = value_range" unguarded
     ("VisibilityHistogram", "values"): _leave(),
     ("VisibilityHistogram", "value_range"): _leave(),

@@ -72,7 +72,7 @@ def _fov(fov):
 
 
 def _projection(projection):
-    if projection not in _PROJECTIONS:
+    if not isinstance(projection, str) or projection not in _PROJECTIONS:
         raise ValueError(f"projection must be one of {_PROJECTIONS}, got {projection!r}")
     return projection
 
@@ -198,8 +198,8 @@ class Camera:
         >>> import numpy as np, vdtf
         >>> vol = vdtf.Volume(np.zeros((2, 2, 2), np.uint8))
         >>> cam = Camera.orbit(azimuth=0, elevation=0, size=(8, 8)).resolve(vol)
-        >>> np.round(cam.forward, 12)
-        array([-1., -0., -0.])
+        >>> np.round(cam.forward, 12) + 0.0
+        array([-1.,  0.,  0.])
         """
         az = _angle(azimuth, "azimuth")
         el = _angle(elevation, "elevation")
