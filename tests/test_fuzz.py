@@ -170,9 +170,6 @@ def _leave(limit=3e38):
 # arguments a ValueError/TypeError is accepted even when its message does not name the
 # argument, and the values that raise something else are left out of the pool.
 KNOWN = {
-    # histogram.VisibilityHistogram: np.array(values) / "lo, hi = value_range" unguarded
-    ("VisibilityHistogram", "values"): _leave(),
-    ("VisibilityHistogram", "value_range"): _leave(),
     # datasets: float()/np.asarray of value, background, radii, values, smooth, seed unguarded;
     # huge smoothing widths or sizes allocate without bound, huge values overflow float32 casts
     ("datasets.box", "value"): _leave(),
