@@ -6,7 +6,7 @@ import time
 from pathlib import Path
 
 import vdtf
-from vdtf.widgets import open_renderer
+from vdtf.backend import open_renderer
 
 
 def parser(doc, *, size=256, slices=256, bins=128, maxiter=30):

@@ -10,7 +10,8 @@ import pytest  # noqa: E402
 pytest.importorskip("ipywidgets", reason="the editor needs ipywidgets")
 
 import vdtf  # noqa: E402
-from vdtf.widgets import TransferFunctionEditor, open_renderer  # noqa: E402
+from vdtf.backend import open_renderer  # noqa: E402
+from vdtf.widgets import TransferFunctionEditor  # noqa: E402
 
 KW = dict(size=(32, 32), bins=32, slices=24)
 

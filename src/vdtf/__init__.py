@@ -39,6 +39,7 @@ _LAZY = {
     "interop": ("vdtf.interop", None),
     "widgets": ("vdtf.widgets", None),
     "cli": ("vdtf.cli", None),
+    "backend": ("vdtf.backend", None),
     "io": ("vdtf.io", None),
     "transfer": ("vdtf.transfer", None),
     "volume": ("vdtf.volume", None),

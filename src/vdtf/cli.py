@@ -219,7 +219,7 @@ class _Backend:
     """The renderer chosen by --renderer: a GPU Renderer or the numpy reference."""
 
     def __init__(self, choice, quiet=False):
-        from .widgets import open_renderer
+        from .backend import open_renderer
 
         self.choice = choice
         self.renderer, self._owned, self.description = open_renderer(choice)
@@ -228,7 +228,7 @@ class _Backend:
                   "(slower; use --size/--slices to shrink the work)", file=sys.stderr)
 
     def render(self, volume, tf, camera, method="auto", **kw):
-        from .widgets import _render
+        from .backend import render as _render
 
         if self.renderer is not None:
             kw["method"] = method
@@ -238,7 +238,7 @@ class _Backend:
         return _render(self.renderer, volume, tf, camera, **kw)
 
     def histogram(self, volume, tf, camera, method="auto", **kw):
-        from .widgets import _histogram
+        from .backend import visibility_histogram as _histogram
 
         if self.renderer is not None:
             kw["method"] = method
@@ -375,9 +375,8 @@ def _fit_bounds(tf, fit):
 
 
 def _run_optimize(args, be, vol, tf, cam, desc):
-    from .widgets import _optimizer
 
-    optimize, _ = _optimizer()
+    from .optimization import optimize
 
     method = args.method
     if method is None:
@@ -529,7 +528,7 @@ def _cmd_bench(args):
     if args.renderer == "reference":
         description = "reference (numpy)"
     else:
-        from .widgets import open_renderer
+        from .backend import open_renderer
 
         try:
             r, owned, description = open_renderer("gpu")

@@ -22,6 +22,9 @@ import numpy as np
 from . import plot as _plot
 from .camera import Camera
 from .transfer import GaussianMixture
+from .backend import open_renderer
+from .backend import render as _render
+from .backend import visibility_histogram as _histogram
 from .volume import Volume
 
 __all__ = ["TransferFunctionEditor", "open_renderer"]
@@ -41,86 +44,6 @@ def _ipywidgets():
         raise ImportError("vdtf.widgets needs ipywidgets: pip install 'vdtf[widgets]' "
                           f"(or pip install ipywidgets) ({exc})") from exc
     return ipywidgets
-
-
-def open_renderer(renderer=None):
-    """Resolve a ``renderer`` argument to ``(backend, owned, description)``.
-
-    Parameters
-    ----------
-    renderer : None, "auto", "gpu", "reference" or Renderer
-        ``None`` or ``"auto"``: a new GPU :class:`vdtf.Renderer` if OpenGL is available, else
-        the numpy reference. ``"gpu"``: a new renderer, or an error. ``"reference"``: the numpy
-        reference (:mod:`vdtf.reference`). A renderer object is used as it is.
-
-    Returns
-    -------
-    backend : Renderer or None
-        ``None`` stands for the reference (what :func:`vdtf.optimize` expects).
-    owned : bool
-        Whether the caller created it and should release it.
-    description : str
-        ``"gpu: <GL renderer string>"`` or ``"reference (numpy)"``.
-
-    Raises
-    ------
-    vdtf.gl.GLUnavailableError
-        With ``"gpu"`` when no OpenGL context can be made.
-    ValueError
-        For an unknown string.
-    """
-    if renderer is None or isinstance(renderer, str):
-        choice = "auto" if renderer is None else renderer
-        if choice not in ("auto", "gpu", "reference"):
-            raise ValueError(f"renderer must be None, 'auto', 'gpu', 'reference' or a "
-                             f"vdtf.Renderer, got {renderer!r}")
-        if choice == "reference":
-            return None, False, "reference (numpy)"
-        from .gl import GLUnavailableError
-
-        try:
-            from .gl.renderer import Renderer
-        except ImportError as exc:  # pragma: no cover - the GL package ships with vdtf
-            if choice == "gpu":
-                raise GLUnavailableError(f"the GPU renderer could not be imported: {exc}") \
-                    from exc
-            return None, False, "reference (numpy)"
-        try:
-            r = Renderer()
-        except GLUnavailableError:
-            if choice == "gpu":
-                raise
-            return None, False, "reference (numpy)"
-        return r, True, f"gpu: {getattr(r, 'renderer_string', 'OpenGL')}"
-    for meth in ("render", "visibility_histogram"):
-        if not callable(getattr(renderer, meth, None)):
-            raise TypeError(f"renderer must be None, 'auto', 'gpu', 'reference' or a "
-                            f"vdtf.Renderer with a {meth}() method, got "
-                            f"{type(renderer).__name__}")
-    return renderer, False, f"gpu: {getattr(renderer, 'renderer_string', type(renderer).__name__)}"
-
-
-def _optimizer():
-    """``(optimize, explore)`` from :mod:`vdtf.optimization`."""
-    from .optimization import explore, optimize
-
-    return optimize, explore
-
-
-def _render(backend, volume, tf, camera, **kw):
-    if backend is None:
-        from . import reference
-
-        return reference.render(volume, tf, camera, **kw)
-    return backend.render(volume, tf, camera, **kw)
-
-
-def _histogram(backend, volume, tf, camera, **kw):
-    if backend is None:
-        from . import reference
-
-        return reference.visibility_histogram(volume, tf, camera, **kw)
-    return backend.visibility_histogram(volume, tf, camera, **kw)
 
 
 class _HistogramView:
@@ -566,7 +489,8 @@ class TransferFunctionEditor:
         iterations. Returns the :class:`~vdtf.optimization.OptimizeResult` (also
         :attr:`last_result`).
         """
-        optimize, _ = _optimizer()
+        from .optimization import optimize
+
 
         method = self.method.value
         if self.fit.value == "amplitudes":
@@ -612,7 +536,8 @@ class TransferFunctionEditor:
 
         Returns the :class:`~vdtf.optimization.ExploreResult` (also :attr:`last_result`).
         """
-        _, explore = _optimizer()
+        from .optimization import explore
+
 
         try:
             res = explore(self.volume, self._tf, self._camera, parameter=parameter,
