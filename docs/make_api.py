@@ -23,13 +23,15 @@ SECTIONS = [
      "The float64 numpy renderer: the oracle for every GPU result."),
     ("vdtf.energy", ["evaluate", "Energy", "Objective"], "vdtf.energy",
      "The energy of paper eq. 8 and its gradient."),
-    ("vdtf.optimize", ["OptimizeResult", "ExploreResult"], "vdtf.optimize",
+    ("vdtf.optimization", ["OptimizeResult", "ExploreResult"], "vdtf.optimization",
      "Results of the optimizers (the functions are ``vdtf.optimize`` and ``vdtf.explore``)."),
     ("vdtf.transfer", ["colormap_table", "opacity_table", "bin_centers"], "vdtf.transfer",
      "Helpers for transfer-function tables."),
     ("vdtf.datasets", None, "vdtf.datasets", "Built-in volumes and phantoms."),
     ("vdtf.plot", None, "vdtf.plot", "Pictures: the VH of Fig. 1, convergence, images."),
     ("vdtf.widgets", None, "vdtf.widgets", "The Jupyter transfer-function editor."),
+    ("vdtf.backend", None, "vdtf.backend",
+     "The GPU renderer or the numpy reference, as the editor and the command line choose."),
     ("vdtf.interop", None, "vdtf.interop",
      "Transfer functions to and from VTK, pyvista and ParaView."),
     ("vdtf.cli", ["main", "default_tf", "load_volume", "build_parser"], "vdtf.cli",
@@ -79,8 +81,7 @@ def render():
             names = list(getattr(mod, "__all__", []))
         lines += [f"## `{heading}`", "", desc, ""]
         for name in names:
-            obj = getattr(mod, name) if modname != "vdtf" or name not in ("optimize",) \
-                else importlib.import_module("vdtf.optimize").optimize
+            obj = getattr(mod, name)
             if inspect.ismodule(obj):
                 continue
             qual = name if modname == "vdtf" else f"{modname.split('.', 1)[1]}.{name}"
