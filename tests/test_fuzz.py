@@ -170,17 +170,6 @@ def _leave(limit=3e38):
 # arguments a ValueError/TypeError is accepted even when its message does not name the
 # argument, and the values that raise something else are left out of the pool.
 KNOWN = {
-    # datasets: float()/np.asarray of value, background, radii, values, smooth, seed unguarded;
-    # huge smoothing widths or sizes allocate without bound, huge values overflow float32 casts
-    ("datasets.box", "value"): _leave(),
-    ("datasets.box", "background"): _leave(),
-    ("datasets.noise", "seed"): _leave(),
-    ("datasets.noise", "smoothness"): _leave(1e3),
-    ("datasets.shells", "size"): _leave(2 ** 12),
-    ("datasets.shells", "radii"): _leave(),
-    ("datasets.shells", "values"): _leave(),
-    ("datasets.shells", "background"): _leave(),
-    ("datasets.shells", "smooth"): _leave(1e3),
     # energy/optimize: "gradient not in (...)" with a numpy array; optimize says "tf" for tf0
     ("energy.evaluate", "gradient"): None,
     ("optimize", "gradient"): None,

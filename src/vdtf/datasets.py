@@ -65,10 +65,44 @@ def _dtype(dtype):
     return dt
 
 
+def _real(value, name):
+    """``value`` as a finite float; refuses bools, strings, arrays and non-finite numbers."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be a real number, got {value!r}")
+    try:
+        out = float(value)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"{name} must be a finite real number, got {value!r}") from exc
+    if not np.isfinite(out):
+        raise ValueError(f"{name} must be a finite real number, got {value!r}")
+    return out
+
+
+def _reals(values, name):
+    """``values`` as a flat float64 array of finite real numbers."""
+    try:
+        arr = np.asarray(values)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a sequence of real numbers, got {values!r}") from exc
+    if arr.dtype.kind not in "iuf":
+        raise TypeError(f"{name} must be a sequence of real numbers, got {values!r}")
+    arr = arr.astype(np.float64).reshape(-1)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite real numbers, got {values!r}")
+    return arr
+
+
 def _cast(values, dt, what):
-    """Cast float64 ``values`` to ``dt``; integer dtypes need integral values in range."""
+    """Cast float64 ``values`` to ``dt``; integer dtypes need integral values in range, float
+    dtypes values within their finite range."""
     values = np.asarray(values, dtype=np.float64)
     if dt.kind == "f":
+        big = float(np.finfo(dt).max)
+        if values.size and np.max(np.abs(values)) > big:
+            raise ValueError(
+                f"{what} must lie in [-{big:g}, {big:g}] for dtype {dt}, got "
+                f"{np.unique(values)[:8].tolist()}"
+            )
         return values.astype(dt)
     info = np.iinfo(dt)
     if not np.all(values == np.round(values)) or values.min() < info.min or values.max() > info.max:
@@ -158,8 +192,11 @@ def box(shape=(32, 32, 32), *, value=1.0, background=0.0, margin=0, spacing=(1, 
 
     Raises
     ------
+    TypeError
+        If ``value`` or ``background`` is not a real number.
     ValueError
-        If ``shape`` or ``margin`` are invalid.
+        If ``shape`` or ``margin`` are invalid, or ``value``/``background`` is not finite or
+        does not fit ``dtype``.
 
     Examples
     --------
@@ -178,6 +215,8 @@ def box(shape=(32, 32, 32), *, value=1.0, background=0.0, margin=0, spacing=(1, 
         raise ValueError(
             f"margin={margin} leaves no inner voxel in shape {shape}: need 2·margin < {min(shape)}"
         )
+    value = _real(value, "value")
+    background = _real(background, "background")
     vals = _cast([background, value], dt, "value and background")
     data = np.full(shape, vals[0], dtype=dt)
     inner = tuple(slice(margin, n - margin) for n in shape)
@@ -301,6 +340,9 @@ def slabs(values, thicknesses, *, axis="z", cross_section=(16, 16), spacing=(1, 
     return vol
 
 
+_MAX_SHELLS_SIZE = 1024
+
+
 def shells(size=64, *, radii=(0.3, 0.6, 0.9), values=(1.0, 0.66, 0.33), background=0.0,
            smooth=0.0, dtype=np.float32):
     """Nested spheres about the centre of a cube: a stand-in for layered simulation data.
@@ -308,7 +350,7 @@ def shells(size=64, *, radii=(0.3, 0.6, 0.9), values=(1.0, 0.66, 0.33), backgrou
     Parameters
     ----------
     size : int, optional
-        Voxels per axis (>= 2); spacing 1, origin 0.
+        Voxels per axis, ``2 <= size <= 1024``; spacing 1, origin 0.
     radii : sequence of float, optional
         Sphere radii as fractions of half the box size, ``R = (size − 1)/2`` (each > 0).
     values : sequence of float, optional
@@ -317,7 +359,8 @@ def shells(size=64, *, radii=(0.3, 0.6, 0.9), values=(1.0, 0.66, 0.33), backgrou
         Value outside every sphere.
     smooth : float, optional
         Standard deviation (voxels) of a Gaussian blur applied afterwards
-        (``scipy.ndimage.gaussian_filter``, ``mode="nearest"``); 0 for sharp shells.
+        (``scipy.ndimage.gaussian_filter``, ``mode="nearest"``), ``0 <= smooth <= size``; 0 for
+        sharp shells.
     dtype : numpy dtype, optional
         Integer dtypes need integral values (the blurred field is rounded).
 
@@ -332,8 +375,11 @@ def shells(size=64, *, radii=(0.3, 0.6, 0.9), values=(1.0, 0.66, 0.33), backgrou
 
     Raises
     ------
+    TypeError
+        If ``radii``, ``values``, ``background`` or ``smooth`` is not numeric.
     ValueError
-        If ``size`` < 2, a radius is <= 0, the lengths differ or ``smooth`` < 0.
+        If ``size`` is not in ``[2, 1024]``, a radius is <= 0 or not finite, the lengths differ,
+        ``smooth`` is not in ``[0, size]``, or a value does not fit ``dtype``.
 
     Examples
     --------
@@ -341,11 +387,12 @@ def shells(size=64, *, radii=(0.3, 0.6, 0.9), values=(1.0, 0.66, 0.33), backgrou
     >>> vol.data[4, 4, 4:].tolist()   # distances 0..4 from the centre; R = 4
     [2.0, 2.0, 2.0, 1.0, 1.0]
     """
-    if isinstance(size, bool) or not isinstance(size, numbers.Integral) or size < 2:
-        raise ValueError(f"size must be an integer >= 2, got {size!r}")
+    if (isinstance(size, bool) or not isinstance(size, numbers.Integral) or size < 2
+            or size > _MAX_SHELLS_SIZE):
+        raise ValueError(f"size must be an integer in [2, {_MAX_SHELLS_SIZE}], got {size!r}")
     size = int(size)
-    r = np.asarray(radii, dtype=np.float64).reshape(-1)
-    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    r = _reals(radii, "radii")
+    v = _reals(values, "values")
     if r.size != v.size or r.size == 0:
         raise ValueError(
             f"radii and values must have the same non-zero length, got {r.size} radii and "
@@ -353,9 +400,12 @@ def shells(size=64, *, radii=(0.3, 0.6, 0.9), values=(1.0, 0.66, 0.33), backgrou
         )
     if not np.all(np.isfinite(r)) or np.any(r <= 0):
         raise ValueError(f"radii must be finite and > 0, got {radii!r}")
-    if not np.isfinite(smooth) or smooth < 0:
-        raise ValueError(f"smooth must be >= 0 (voxels), got {smooth!r}")
+    smooth = _real(smooth, "smooth")
+    if not 0 <= smooth <= size:
+        raise ValueError(f"smooth must be in [0, size={size}] (voxels), got {smooth!r}")
+    background = _real(background, "background")
     dt = _dtype(dtype)
+    _cast(np.append(v, background), dt, "values and background")   # refuse before allocating
     c = (size - 1) / 2.0
     half = c
     idx = np.arange(size, dtype=np.float64) - c
@@ -384,9 +434,11 @@ def noise(shape=(48, 48, 48), *, smoothness=3.0, seed=0, dtype=np.float32):
         ``(nz, ny, nx)``.
     smoothness : float, optional
         Standard deviation (voxels) of the Gaussian filter applied to white normal noise
-        (``scipy.ndimage.gaussian_filter``, periodic boundaries); 0 keeps white noise.
+        (``scipy.ndimage.gaussian_filter``, periodic boundaries), ``0 <= smoothness <=
+        max(shape)``; 0 keeps white noise.
     seed : int or numpy.random.Generator, optional
-        Seed of ``numpy.random.default_rng``; the same seed gives the same volume.
+        Seed of ``numpy.random.default_rng`` (an integer >= 0, a sequence of them, ``None``, or
+        a ``Generator``/``BitGenerator``/``SeedSequence``); the same seed gives the same volume.
     dtype : numpy dtype, optional
         Float dtypes get values in ``[0, 1]`` with minimum 0 and maximum 1; integer dtypes are
         scaled to the dtype's full range (``[-2**53, 2**53]`` for 64-bit integers) and rounded.
@@ -395,6 +447,13 @@ def noise(shape=(48, 48, 48), *, smoothness=3.0, seed=0, dtype=np.float32):
     -------
     Volume
 
+    Raises
+    ------
+    TypeError
+        If ``smoothness`` is not a real number or ``seed`` is not an accepted seed.
+    ValueError
+        If ``shape`` is invalid, ``smoothness`` is out of range or ``seed`` is negative.
+
     Examples
     --------
     >>> vol = noise((8, 8, 8), seed=1)
@@ -402,10 +461,12 @@ def noise(shape=(48, 48, 48), *, smoothness=3.0, seed=0, dtype=np.float32):
     (0.0, 1.0)
     """
     shape = _shape3(shape)
-    if not np.isfinite(smoothness) or smoothness < 0:
-        raise ValueError(f"smoothness must be >= 0 (voxels), got {smoothness!r}")
+    smoothness = _real(smoothness, "smoothness")
+    if not 0 <= smoothness <= max(shape):
+        raise ValueError(
+            f"smoothness must be in [0, max(shape)={max(shape)}] (voxels), got {smoothness!r}")
     dt = _dtype(dtype)
-    rng = np.random.default_rng(seed)
+    rng = _rng(seed)
     field = rng.standard_normal(shape)
     if smoothness > 0:
         from scipy.ndimage import gaussian_filter
@@ -424,6 +485,26 @@ def noise(shape=(48, 48, 48), *, smoothness=3.0, seed=0, dtype=np.float32):
         data = np.round(imin + field * (imax - imin)).astype(dt)
     return Volume(data, name="noise",
                   metadata={"smoothness": float(smoothness), "seed": seed if isinstance(seed, int) else None})
+
+
+def _rng(seed):
+    """``numpy.random.default_rng(seed)``, refusing what is not a seed with a message naming it."""
+    if not (seed is None or isinstance(seed, (np.random.Generator, np.random.BitGenerator,
+                                              np.random.SeedSequence))):
+        if isinstance(seed, bool):
+            raise TypeError(f"seed must be an integer >= 0 or a numpy Generator, got {seed!r}")
+        try:
+            arr = np.asarray(seed) if not isinstance(seed, numbers.Integral) else None
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"seed must be an integer >= 0 or a numpy Generator, got {seed!r}") \
+                from exc
+        if arr is not None and (arr.dtype.kind not in "iu" or arr.size == 0):
+            raise TypeError(f"seed must be an integer >= 0 or a numpy Generator, got {seed!r}")
+    try:
+        return np.random.default_rng(seed)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"seed must be an integer >= 0 or a numpy Generator, got {seed!r}: "
+                         f"{exc}") from exc
 
 
 # ---------------------------------------------------------------------- shared data
