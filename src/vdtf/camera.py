@@ -26,7 +26,10 @@ _PROJECTIONS = ("perspective", "orthographic")
 
 def _vec3(value, name):
     try:
-        arr = np.array(value, dtype=np.float64).reshape(-1)
+        arr = np.asarray(value)
+        if arr.dtype.kind not in "biuf":
+            raise TypeError
+        arr = np.array(arr, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
         raise TypeError(f"{name} must be 3 numbers (x, y, z), got {value!r}") from None
     if arr.size != 3:
