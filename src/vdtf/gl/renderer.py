@@ -10,6 +10,7 @@ agree with the float64 reference up to float32 rounding.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import time
@@ -803,20 +804,30 @@ class Renderer:
         prog["u_samples"].value = 6
 
         def consumer(k, pixel_rows, samples_tex):
-            fbo.use()
-            ctx.enable(ctx.BLEND)
-            ctx.blend_func = ctx.ONE, ctx.ONE
-            ctx.blend_equation = ctx.FUNC_ADD
-            samples_tex.use(6)
-            prog["u_row"].value = (k * blocks) % rows
-            first = pixel_rows[0] * w
-            count = (pixel_rows[1] - pixel_rows[0] + 1) * w
-            points.render(ctx.POINTS, vertices=count, first=first)
-            ctx.disable(ctx.BLEND)
+            with self._adding_into(fbo, samples_tex):
+                prog["u_row"].value = (k * blocks) % rows
+                first = pixel_rows[0] * w
+                count = (pixel_rows[1] - pixel_rows[0] + 1) * w
+                points.render(ctx.POINTS, vertices=count, first=first)
 
         self._slices(volume, plan, bins, ext, defines, consumer=consumer)
         data = np.frombuffer(tex.read(), dtype=np.float32).reshape(rows, bins)
         return data.astype(np.float64).sum(axis=0)
+
+    @contextlib.contextmanager
+    def _adding_into(self, fbo, samples_tex):
+        """Draw into ``fbo`` with additive blending, the slice's samples on texture unit 6
+        (the scatter and gather passes)."""
+        ctx = self.ctx
+        fbo.use()
+        ctx.enable(ctx.BLEND)
+        ctx.blend_func = ctx.ONE, ctx.ONE
+        ctx.blend_equation = ctx.FUNC_ADD
+        samples_tex.use(6)
+        try:
+            yield
+        finally:
+            ctx.disable(ctx.BLEND)
 
     def _gather_histogram(self, volume, plan, bins, ext, defines):
         ctx = self.ctx
@@ -837,17 +848,12 @@ class Renderer:
         prog["u_samples"].value = 6
 
         def consumer(k, pixel_rows, samples_tex):
-            fbo.use()
-            ctx.enable(ctx.BLEND)
-            ctx.blend_func = ctx.ONE, ctx.ONE
-            ctx.blend_equation = ctx.FUNC_ADD
-            samples_tex.use(6)
-            r0 = (pixel_rows[0] // _TILE) * tx
-            r1 = (pixel_rows[1] // _TILE + 1) * tx
-            fbo.viewport = (0, r0, bins, r1 - r0)
-            vao.render(ctx.TRIANGLE_STRIP, vertices=4)
-            fbo.viewport = (0, 0, bins, ntiles)
-            ctx.disable(ctx.BLEND)
+            with self._adding_into(fbo, samples_tex):
+                r0 = (pixel_rows[0] // _TILE) * tx
+                r1 = (pixel_rows[1] // _TILE + 1) * tx
+                fbo.viewport = (0, r0, bins, r1 - r0)
+                vao.render(ctx.TRIANGLE_STRIP, vertices=4)
+                fbo.viewport = (0, 0, bins, ntiles)
 
         self._slices(volume, plan, bins, ext, defines, consumer=consumer)
         # hierarchical reduction: 16 tiles -> 1 per level, the last level summed in float64
