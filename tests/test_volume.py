@@ -212,7 +212,7 @@ def test_explicit_and_settable_value_range():
 
 
 @pytest.mark.parametrize("bad", [(5, 5), (6, 5), (0, np.nan), (-np.inf, 1), (0, np.inf), (1,),
-                                 (1, 2, 3), "ab", 3.0])
+                                 (1, 2, 3), "ab", 3.0, (-1e308, 1e308), (0, np.complex64(1))])
 def test_rejects_bad_value_range(bad):
     with pytest.raises(ValueError, match="value_range"):
         Volume(ramp(), value_range=bad)
@@ -271,8 +271,24 @@ def test_bin_index_matches_formula_on_random_values():
     vol = Volume(ramp(), value_range=(-2.5, 7.25))
     v = rng.uniform(-5, 10, 1000)
     n = 37
-    expected = np.minimum(np.floor(np.clip((v + 2.5) / 9.75, 0, 1) * n), n - 1).astype(int)
+    expected = np.minimum(np.floor(np.clip((v + 2.5) * n / 9.75, 0, n)), n - 1).astype(int)
     np.testing.assert_array_equal(vol.bin_index(v, n), expected)
+
+
+def test_bin_index_matches_the_reference_binning_on_integer_data():
+    # uint8 data 0..200 with value_range (0, 200) and 100 bins: every even value lies exactly on
+    # a bin edge. The reference bins a sample as min(floor(clip((v - lo)·N/(hi - lo), 0, N)),
+    # N - 1), multiplying first so that an edge value stays on the edge and goes to the bin
+    # above (v / 2 here); bin_index must agree bin for bin.
+    data = np.arange(201, dtype=np.uint8)
+    vol = Volume(np.zeros((2, 2, 2), np.uint8), value_range=(0, 200))
+    v = data.astype(np.float64)
+    lo, hi, n = 0.0, 200.0, 100
+    expected = np.minimum(np.floor(np.clip((v - lo) * n / (hi - lo), 0, n)), n - 1)
+    b = vol.bin_index(data, n)
+    np.testing.assert_array_equal(b, expected.astype(np.int64))
+    np.testing.assert_array_equal(b[:200:2], np.arange(100))   # edge values: the upper bin
+    assert b[200] == n - 1
 
 
 @pytest.mark.parametrize("bins", [1, 0, -4, 2.5, "8", True, None])

@@ -74,7 +74,10 @@ def _as_volume_array(data):
 def _xyz(value, name, *, positive):
     """Validate a length-3 (x, y, z) vector and return it as a read-only float64 array."""
     try:
-        vec = np.array(value, dtype=np.float64)
+        vec = np.asarray(value)
+        if vec.dtype.kind not in "biuf":
+            raise TypeError(f"dtype {vec.dtype} is not real")
+        vec = np.array(vec, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name} must be 3 numbers (x, y, z), got {value!r}") from exc
     if vec.shape != (3,):
@@ -90,13 +93,18 @@ def _xyz(value, name, *, positive):
 def _check_range(value_range):
     try:
         lo, hi = value_range
+        if not all(isinstance(v, numbers.Real) for v in (lo, hi)):
+            raise TypeError("not real numbers")
         lo, hi = float(lo), float(hi)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(f"value_range must be a pair (lo, hi) of numbers, got {value_range!r}") from exc
     if not (np.isfinite(lo) and np.isfinite(hi)):
         raise ValueError(f"value_range must be finite, got {value_range!r}")
     if not lo < hi:
         raise ValueError(f"value_range must satisfy lo < hi, got {value_range!r}")
+    if not np.isfinite(hi - lo):
+        raise ValueError(f"value_range must have a finite width hi - lo, got {value_range!r} "
+                         f"(hi - lo overflows float64)")
     return lo, hi
 
 
@@ -394,20 +402,33 @@ class Volume:
         numpy.ndarray, int64
             Same shape as ``values``, in ``0..N−1``, or -1 where the value is NaN.
 
+        Notes
+        -----
+        Computed as ``min(floor(clip((v − lo)·N/(hi − lo), 0, N)), N − 1)``, multiplying before
+        dividing, exactly as :mod:`vdtf.reference` bins its samples, so that integer data on a
+        bin edge falls in the bin above it.
+
         Raises
         ------
         ValueError
             If ``bins`` is not an integer >= 2.
         """
         n = _check_bins(bins)
-        vn = np.asarray(self.normalize(values), dtype=np.float64)
+        lo, hi = self._value_range
+        vn = np.array(values, dtype=np.float64)
         if vn.ndim == 0:
             vn = vn.reshape(1)
             scalar = True
         else:
             scalar = False
         nan = np.isnan(vn)
-        vn *= n
+        # x = (v − lo)·N/(hi − lo), multiplied first as in vdtf.reference: a value on a bin
+        # edge (integer data) stays exactly on it and lands in the upper bin
+        with np.errstate(over="ignore", invalid="ignore"):
+            vn -= lo
+            vn *= n
+            vn /= hi - lo
+            np.clip(vn, 0.0, n, out=vn)
         np.floor(vn, out=vn)
         np.minimum(vn, n - 1, out=vn)
         vn[nan] = -1
