@@ -87,7 +87,7 @@ def check_weights(weights):
 
 def check_gradient(gradient):
     """Validate ``gradient=``: ``"adjoint"``, ``"fd"`` or ``None``."""
-    if gradient not in GRADIENTS:
+    if not (isinstance(gradient, str) or gradient is None) or gradient not in GRADIENTS:
         raise ValueError(f"gradient must be one of 'adjoint', 'fd' or None, got {gradient!r}")
     return gradient
 

@@ -40,7 +40,7 @@ import warnings
 import numpy as np
 import scipy.optimize
 
-from .energy import Objective, check_gradient, fd_scales
+from .energy import Objective, _check_tf, check_gradient, fd_scales
 
 __all__ = ["optimize", "explore", "OptimizeResult", "ExploreResult", "DEFAULT_OPTIONS"]
 
@@ -735,6 +735,7 @@ def optimize(volume, tf0, camera, *, renderer=None, target=None, importance=None
         raise TypeError(f"callback must be callable, got {type(callback).__name__}")
     opts, _ = _check_options(options, own)
     user_options = dict(options or {})
+    _check_tf(tf0, "tf0")
     obj = Objective(volume, tf0, camera, renderer=renderer, target=target, importance=importance,
                     weights=weights, bounds=bounds, bins=bins, slices=slices,
                     interpolation=interpolation, opacity_unit=opacity_unit,
