@@ -170,9 +170,6 @@ def _leave(limit=3e38):
 # arguments a ValueError/TypeError is accepted even when its message does not name the
 # argument, and the values that raise something else are left out of the pool.
 KNOWN = {
-    # transfer: opacity/jacobian accept any int bins and allocate that many positions
-    ("tf.opacity", "bins"): _huge(2 ** 20),
-    ("tf.jacobian", "bins"): _huge(2 ** 20),
 }
 
 

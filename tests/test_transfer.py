@@ -409,11 +409,17 @@ GM = GaussianMixture([0.5], [0.1], [0.5])
     (256.0, TypeError), (True, TypeError), ("256", TypeError), (None, TypeError),
     (np.array([0.1, np.nan]), ValueError), (np.array([np.inf]), ValueError),
     (np.zeros((2, 2)), ValueError), (np.array([]), ValueError), (["a", "b"], TypeError),
+    # too many: 65536 bins at most (as vdtf.sampling.check_bins), 2**20 positions at most
+    (65537, ValueError), (2 ** 63, ValueError), (np.zeros(2 ** 20 + 1), ValueError),
 ])
 @pytest.mark.parametrize("method", ["opacity", "jacobian"])
 def test_bad_bins(bins, exc, method):
     with pytest.raises(exc, match="bins"):
         getattr(GM, method)(bins)
+
+
+def test_bins_at_the_limit_are_accepted():
+    assert GM.opacity(65536).shape == (65536,)
 
 
 @pytest.mark.parametrize("bins, exc", [(1, ValueError), (2.5, TypeError),

@@ -156,6 +156,10 @@ def bin_centers(bins):
     return (np.arange(n, dtype=np.float64) + 0.5) / n
 
 
+_MAX_BINS = 65536          # the same limit as vdtf.sampling.check_bins
+_MAX_POSITIONS = 2 ** 20   # the most positions opacity()/jacobian() evaluate at in one call
+
+
 def _positions(bins, name="bins"):
     """Evaluation positions: bin centres for an int, else a finite 1-D float64 array."""
     if isinstance(bins, (bool, np.bool_)):
@@ -163,9 +167,9 @@ def _positions(bins, name="bins"):
                         f"normalized positions, got {_describe(bins)}")
     if isinstance(bins, (numbers.Integral, np.integer)):
         n = int(bins)
-        if n < 2:
-            raise ValueError(f"{name} must be an int >= 2 (number of bins) or a 1-D array of "
-                             f"normalized positions, got {n}")
+        if n < 2 or n > _MAX_BINS:
+            raise ValueError(f"{name} must be an int in [2, {_MAX_BINS}] (number of bins) or a "
+                             f"1-D array of normalized positions, got {n}")
         return (np.arange(n, dtype=np.float64) + 0.5) / n
     try:
         arr = np.asarray(bins)
@@ -178,6 +182,9 @@ def _positions(bins, name="bins"):
     if arr.ndim != 1 or arr.size == 0:
         raise ValueError(f"{name} as positions must be a non-empty 1-D array, got shape "
                          f"{arr.shape}")
+    if arr.size > _MAX_POSITIONS:
+        raise ValueError(f"{name} as positions may hold at most {_MAX_POSITIONS} values, got "
+                         f"{arr.size}")
     arr = arr.astype(np.float64)
     bad = np.flatnonzero(~np.isfinite(arr))
     if bad.size:
@@ -375,9 +382,10 @@ class TransferFunction(abc.ABC):
         Parameters
         ----------
         bins : int or array_like
-            An int ``N >= 2``: evaluate at the bin centres ``(b + 0.5)/N`` (DESIGN §2). A 1-D
-            array: normalized positions to evaluate at (finite; values outside ``[0, 1]`` are
-            allowed). An integer *array* is read as positions, not as bin indices.
+            An int ``2 <= N <= 65536``: evaluate at the bin centres ``(b + 0.5)/N`` (DESIGN §2).
+            A 1-D array of at most ``2**20``: normalized positions to evaluate at (finite;
+            values outside ``[0, 1]`` are allowed). An integer *array* is read as positions,
+            not as bin indices.
 
         Returns
         -------
@@ -389,7 +397,8 @@ class TransferFunction(abc.ABC):
         TypeError
             If ``bins`` is neither an integer nor a numeric array.
         ValueError
-            If ``bins < 2``, or the positions are not a non-empty 1-D array of finite numbers.
+            If ``bins`` is not in ``[2, 65536]``, or the positions are not a non-empty 1-D array
+            of at most ``2**20`` finite numbers.
 
         Examples
         --------
