@@ -78,6 +78,12 @@ class _GLSession:
                     return self
                 except Exception:
                     pass
+        if self.renderer is not None:
+            old, self.renderer = self.renderer, None
+            try:
+                old.release()  # its context may be broken: then release() leaves what it cannot
+            except Exception:
+                pass
         try:
             self.ctx = create_context()
         except GLUnavailableError as exc:
