@@ -168,9 +168,9 @@ def _leave(limit=3e38):
 
 # Known gaps in modules this suite does not own (reported, with the change wanted): for these
 # arguments a ValueError/TypeError is accepted even when its message does not name the
-# argument, and the values that raise something else are left out of the pool.
-KNOWN = {
-}
+# argument, and the values that raise something else are left out of the pool (a function of
+# the value, or None for none). Empty: every public argument is refused clearly.
+KNOWN = {}
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
