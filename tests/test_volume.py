@@ -494,3 +494,11 @@ def test_from_pyvista_accepts_plain_vtk_image_data():
     vol = Volume.from_pyvista(raw)
     np.testing.assert_array_equal(vol.data, ramp((3, 4, 5)))
     np.testing.assert_array_equal(vol.spacing, [1, 2, 3])
+
+
+def test_data_range_too_wide_for_float64_needs_a_value_range():
+    data = np.zeros((2, 2, 2))
+    data[0, 0, 0], data[1, 1, 1] = -1e308, 1e308
+    with pytest.raises(ValueError, match="value_range"):
+        vdtf.Volume(data)
+    assert vdtf.Volume(data, value_range=(-1e300, 1e300)).value_range == (-1e300, 1e300)

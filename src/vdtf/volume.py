@@ -217,6 +217,11 @@ class Volume:
             )
         if lo == hi:
             hi = lo + max(1.0, abs(lo) * 2.0**-20)
+        if value_range is None and not np.isfinite(float(hi) - float(lo)):
+            raise ValueError(
+                f"data spans [{lo!r}, {hi!r}], wider than float64 can measure (hi - lo "
+                "overflows); pass a value_range"
+            )
         self._data_range = (lo, hi)
         self.spacing = spacing
         self.origin = origin
