@@ -1,0 +1,41 @@
+"""The benchmark scripts run (at toy sizes, so they do not rot); their numbers are read by
+people, never asserted here."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.gl  # they drive the GPU renderer
+
+
+def _run(script, *args):
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), *args],
+                         capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    return out.stdout
+
+
+def test_vh_error_vs_time_writes_its_table_and_plot(tmp_path, gl_context):
+    text = _run("vh_error_vs_time.py", "--sizes", "16", "--repeats", "1", "--converged", "32",
+                "--no-pyvista", "--output", str(tmp_path))
+    assert "renderer:" in text and "compute/bare" in text
+    with open(tmp_path / "vh_error_vs_time.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["method"] for r in rows} == {"compute", "scatter", "gather", "reference"}
+    # every method samples the same points: equal errors against the converged histogram
+    errs = {r["method"]: float(r["error"]) for r in rows if r["dataset"] == "tooth"}
+    assert max(errs.values()) - min(errs.values()) < 1e-3 * max(errs.values()) + 1e-6
+    assert (tmp_path / "vh_error_vs_time.png").stat().st_size > 0
+
+
+def test_convergence_and_accuracy_run(tmp_path, gl_context):
+    _run("convergence.py", "--size", "16", "--slices", "12", "--bins", "32", "--volume-size",
+         "24", "--maxiter", "3", "--datasets", "tooth", "--problems", "default", "--repeats",
+         "1", "--output", str(tmp_path / "conv"))
+    assert list((tmp_path / "conv").glob("convergence_gpu*.csv"))
+    _run("accuracy.py", "--quick", "--only", "stiff", "--output", str(tmp_path / "acc.csv"))
+    assert (tmp_path / "acc.csv").stat().st_size > 0
