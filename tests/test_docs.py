@@ -1,9 +1,12 @@
-"""The docs stay true: the API page is generated from the docstrings, links point to files."""
+"""The docs stay true: the API page is generated from the docstrings, links point to files,
+and the Python examples on every page run."""
 
 import re
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -23,3 +26,21 @@ def test_relative_links_in_docs_and_readme_exist():
             if not (md.parent / target).exists():
                 missing.append(f"{md.name}: {target}")
     assert not missing, missing
+
+
+def _python_blocks(md):
+    return re.findall(r"```python\n(.*?)```", md.read_text(encoding="utf-8"), re.S)
+
+
+DOCS_WITH_CODE = [p for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+                  if _python_blocks(p)]
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("md", DOCS_WITH_CODE, ids=lambda p: p.name)
+def test_python_examples_in_the_docs_run(md, tmp_path, gl_context):
+    # a page's blocks run in order, as a reader would paste them
+    code = "import matplotlib\nmatplotlib.use('Agg')\n" + "\n".join(_python_blocks(md))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=tmp_path, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
