@@ -48,7 +48,8 @@ def pytest_collection_modifyitems(config, items):
 def pytest_runtest_makereport(item, call):
     outcome = yield
     report = outcome.get_result()
-    if REQUIRE_GL and report.skipped and item.get_closest_marker("gl") is not None:
+    if REQUIRE_GL and report.skipped and item.get_closest_marker("gl") is not None \
+            and "no OpenGL context" in str(report.longrepr):
         report.outcome = "failed"
         report.longrepr = (f"GL test {item.nodeid} was skipped but VDTF_REQUIRE_GL is set: "
                            f"{report.longrepr}")

@@ -172,7 +172,8 @@ def _pyvista_alpha(volume, tf, camera):
 
 
 @pytest.mark.parametrize("azimuth, elevation", [(0, 0), (35, 25), (200, -30)])
-def test_pyvista_render_of_exported_tf_covers_the_same_pixels(azimuth, elevation):
+def test_pyvista_render_of_exported_tf_covers_the_same_pixels(azimuth, elevation, gl_context):
+    # gl_context: VTK renders through the same EGL driver; without one this test is skipped
     # an off-centre block with anisotropic spacing: a flip or a wrong axis order would show
     data = np.zeros((20, 24, 28), np.float32)
     data[3:12, 5:19, 4:13] = 1.0

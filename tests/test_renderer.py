@@ -1,6 +1,7 @@
 """The GPU renderer against the float64 reference (runs on Mesa llvmpipe in CI)."""
 
 import gc
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -152,7 +153,7 @@ def test_release_is_idempotent_and_final(gl_context):
         r.render(vdtf.datasets.box((4, 4, 4)), TF, vdtf.Camera.orbit(size=(4, 4)))
 
 
-def test_own_context_renderer():
+def test_own_context_renderer(gl_context):  # skipped (failed in CI) without GL
     with vdtf.Renderer() as r:
         assert "GL_NO_ERROR" == r.ctx.error
         vh = r.visibility_histogram(vdtf.datasets.box((4, 4, 4), value=1.0), TF,
@@ -291,7 +292,7 @@ def test_auto_runs_the_fastest_measured_method(renderer):
     assert vh.method == min(timings, key=timings.get) == renderer.auto_method()
 
 
-def test_survives_a_pyvista_plotter_in_the_same_process():
+def test_survives_a_pyvista_plotter_in_the_same_process(gl_context):
     # VTK's off-screen EGL window tears down the EGL display that our context lives on; a
     # renderer that owns its context must notice (never read another context's objects) and go on
     import warnings
@@ -348,3 +349,18 @@ def test_texture_filtering_is_close_to_the_exact_image(renderer, dtype):
     np.testing.assert_allclose(renderer.render(vol, tf, cam, slices=48, bins=64), exact)
     with pytest.raises(ValueError, match="filtering"):
         renderer.render(vol, tf, cam, filtering="bilinear")
+
+
+def test_image_baseline_on_llvmpipe(renderer):
+    # a 64x64 image and its VH stored once on Mesa llvmpipe: compared with a tolerance, and only
+    # on that renderer (other drivers round differently; the reference tests cover them)
+    base = np.load(Path(__file__).parent / "baselines" / "tooth_64.npz")
+    if "llvmpipe" not in renderer.renderer_string:
+        pytest.skip(f"baseline made on llvmpipe, this is {renderer.renderer_string}")
+    vol = vdtf.datasets.tooth()
+    tf = vdtf.GaussianMixture([0.45, 0.63, 0.9], [0.04, 0.04, 0.04], [0.3, 0.6, 0.9])
+    cam = vdtf.Camera.orbit(30, 20, size=(64, 64))
+    img = renderer.render(vol, tf, cam, slices=128, bins=128)
+    vh = renderer.visibility_histogram(vol, tf, cam, slices=128, bins=128)
+    assert np.abs(img - base["image"].astype(np.float32)).max() < 2e-3
+    assert rel_l1(vh, base["vh"]) < 1e-5
