@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .sampling import check_bins, check_interpolation, check_slices
+from .sampling import bin_table, check_bins, check_interpolation, check_slices
 from .transfer import GaussianMixture, TransferFunction
 
 __all__ = ["Energy", "Objective", "evaluate", "GRADIENTS", "OPEN_BOUND_MARGIN",
@@ -94,21 +94,7 @@ def check_gradient(gradient):
 
 def _table(value, bins, name, tf):
     """An (N,) float64 table from None (tf's opacity), a TF or an array."""
-    if value is None:
-        return np.asarray(tf.opacity(bins), dtype=np.float64)
-    if isinstance(value, TransferFunction):
-        return np.asarray(value.opacity(bins), dtype=np.float64)
-    try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a TransferFunction or an array of {bins} numbers, got "
-                        f"{_describe(value)}") from None
-    if arr.shape != (bins,):
-        raise ValueError(f"{name} must have shape ({bins},) to match bins={bins}, got shape "
-                         f"{arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must hold finite numbers")
-    return arr
+    return bin_table(tf if value is None else value, bins, name)
 
 
 def check_bounds(bounds, tf):

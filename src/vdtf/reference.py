@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .histogram import VisibilityHistogram
-from .sampling import (check_background, check_bins, check_flag, check_interpolation,
-                       check_min_transmittance, extinction, opacity_table, plan_slices,
-                       resolve_colormap)
+from .sampling import (bin_table, check_background, check_bins, check_flag,
+                       check_interpolation, check_min_transmittance, extinction,
+                       opacity_table, plan_slices, resolve_colormap)
 from .volume import Volume
 
 #: Headlight shading: ambient and diffuse weights (``render(..., shading=True)``).
@@ -350,23 +350,6 @@ class VisibilityGradient:
     info: dict = field(default_factory=dict)
 
 
-def _weights_table(importance, bins, name="importance"):
-    from .transfer import TransferFunction
-
-    if isinstance(importance, TransferFunction):
-        return np.asarray(importance.opacity(bins), dtype=np.float64)
-    try:
-        w = np.array(importance, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a TransferFunction or an array of {bins} numbers, got "
-                        f"{type(importance).__name__}") from None
-    if w.shape != (bins,):
-        raise ValueError(f"{name} must have shape ({bins},) to match bins, got shape {w.shape}")
-    if not np.all(np.isfinite(w)):
-        raise ValueError(f"{name} must be finite")
-    return w
-
-
 def visibility_gradient(volume, tf, camera, importance, *, normalized=True, bins=256,
                         slices=256, interpolation="linear", opacity_unit=None):
     """``V = Σ_b I[b]·VH[b]`` (normalized or raw) and ``∂V/∂A`` by one adjoint sweep.
@@ -394,7 +377,7 @@ def visibility_gradient(volume, tf, camera, importance, *, normalized=True, bins
     When nothing is visible (``S = 0``) the normalized value and gradient are 0.
     """
     bins, plan, a, ext = _setup(volume, tf, camera, bins, slices, interpolation, opacity_unit)
-    imp = _weights_table(importance, bins)
+    imp = bin_table(importance, bins, "importance")
     normalized = check_flag(normalized, "normalized")
     vh, alpha, _, li, count = _forward(volume, plan, bins, interpolation, ext, weights=imp)
     hist = VisibilityHistogram(vh, volume.value_range, method="reference", tf=tf, volume=volume,

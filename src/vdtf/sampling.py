@@ -27,7 +27,7 @@ import numpy as np
 from .camera import Camera
 
 __all__ = ["SlicePlan", "plan_slices", "check_bins", "check_slices", "check_interpolation",
-           "opacity_table", "extinction", "resolve_colormap", "check_min_transmittance",
+           "opacity_table", "bin_table", "extinction", "resolve_colormap", "check_min_transmittance",
            "check_flag", "check_background", "INTERPOLATIONS"]
 
 INTERPOLATIONS = ("linear", "nearest")
@@ -89,29 +89,40 @@ def check_background(background):
     return bg
 
 
+def bin_table(value, bins, name, *, unit_interval=False):
+    """A float64 ``(N,)`` table over the bins: a transfer function evaluated at the bin centres,
+    or an array of ``N`` finite numbers (in ``[0, 1]`` with ``unit_interval``).
+
+    Used for the opacity ``A``, the target ``O`` and the importance ``I`` alike; messages name
+    the argument ``name``.
+    """
+    from .transfer import TransferFunction
+
+    bins = check_bins(bins)
+    if isinstance(value, TransferFunction):
+        return np.asarray(value.opacity(bins), dtype=np.float64)
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a TransferFunction or an array of {bins} numbers, got "
+                        f"{type(value).__name__}") from None
+    if arr.shape != (bins,):
+        raise ValueError(f"{name} must have shape ({bins},) to match "
+                         f"bins={bins}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must hold finite numbers")
+    if unit_interval and (arr.min() < 0.0 or arr.max() > 1.0):
+        raise ValueError(f"{name} given as an array of opacities must lie in [0, 1]")
+    return arr
+
+
 def opacity_table(tf, bins):
     """The opacity ``A[b]`` at the bin centres, float64 ``(N,)``.
 
     ``tf`` is a :class:`~vdtf.transfer.TransferFunction` or an array of ``N`` opacities in
     ``[0, 1]`` (then ``bins`` must equal ``N``).
     """
-    from .transfer import TransferFunction
-
-    bins = check_bins(bins)
-    if isinstance(tf, TransferFunction):
-        a = np.asarray(tf.opacity(bins), dtype=np.float64)
-    else:
-        try:
-            a = np.array(tf, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise TypeError("tf must be a TransferFunction or an array of opacities, got "
-                            f"{type(tf).__name__}") from None
-        if a.ndim != 1 or a.size != bins:
-            raise ValueError(f"an opacity table given as tf must have shape ({bins},) to match "
-                             f"bins={bins}, got shape {a.shape}")
-        if not np.all(np.isfinite(a)) or a.min() < 0.0 or a.max() > 1.0:
-            raise ValueError("an opacity table given as tf must hold finite values in [0, 1]")
-    return a
+    return bin_table(tf, bins, "tf", unit_interval=True)
 
 
 def extinction(opacity):

@@ -20,10 +20,10 @@ import weakref
 import numpy as np
 
 from ..histogram import VisibilityHistogram
-from ..reference import OPACITY_CLAMP, VisibilityGradient, _weights_table
-from ..sampling import (check_background, check_bins, check_flag, check_interpolation,
-                        check_min_transmittance, extinction, opacity_table, plan_slices,
-                        resolve_colormap)
+from ..reference import OPACITY_CLAMP, VisibilityGradient
+from ..sampling import (bin_table, check_background, check_bins, check_flag,
+                        check_interpolation, check_min_transmittance, extinction,
+                        opacity_table, plan_slices, resolve_colormap)
 from ..volume import Volume
 from .context import GLUnavailableError, create_context, current_egl_context
 from .shaders import compute as compile_compute
@@ -1026,7 +1026,7 @@ class Renderer:
         """
         bins, plan, a, ext, defines = self._prepare(volume, tf, camera, bins, slices,
                                                     interpolation, opacity_unit)
-        imp = _weights_table(importance, bins)
+        imp = bin_table(importance, bins, "importance")
         normalized = check_flag(normalized, "normalized")
         fwd = self._compute(volume, plan, bins, ext, defines, histogram=True, weights=imp)
         vh = fwd["vh"]
