@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 
 import vdtf
+from vdtf.backend import open_renderer
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "results"
@@ -80,14 +81,12 @@ def parse_args(argv=None):
 
 
 def open_backend(choice):
-    if choice == "reference":
-        return None, "reference (numpy, float64)"
-    try:
-        r = vdtf.Renderer()
-    except Exception as exc:      # no OpenGL here
-        print(f"note: the GPU renderer is not available ({exc}); using the numpy reference")
-        return None, "reference (numpy, float64)"
-    return r, f"gpu: {r.renderer_string}"
+    """``(renderer or None, description)``: the GPU renderer, or the numpy reference when asked
+    or (with a note) when OpenGL is not available (:func:`vdtf.backend.open_renderer`)."""
+    renderer, _, description = open_renderer("reference" if choice == "reference" else "auto")
+    if renderer is None and choice != "reference":
+        print("note: the GPU renderer is not available; using the numpy reference")
+    return renderer, description
 
 
 def load(name, volume_size):

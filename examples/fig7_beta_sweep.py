@@ -33,6 +33,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 import vdtf  # noqa: E402
+from vdtf.backend import open_renderer  # noqa: E402
 
 BETA2 = (0.05, 0.5, 0.95)
 BETA3 = 300.0
@@ -64,15 +65,12 @@ def parse_args(argv=None):
 
 
 def open_backend(choice):
-    """``(renderer or None, description)``; falls back to the reference with a note."""
-    if choice == "reference":
-        return None, "reference (numpy, float64)"
-    try:
-        r = vdtf.Renderer()
-    except Exception as exc:      # no OpenGL context here: GLUnavailableError and friends
-        print(f"note: the GPU renderer is not available ({exc}); using the numpy reference")
-        return None, "reference (numpy, float64)"
-    return r, f"gpu: {r.renderer_string}"
+    """``(renderer or None, description)``: the GPU renderer, or the numpy reference when asked
+    or (with a note) when OpenGL is not available (:func:`vdtf.backend.open_renderer`)."""
+    renderer, _, description = open_renderer("reference" if choice == "reference" else "auto")
+    if renderer is None and choice != "reference":
+        print("note: the GPU renderer is not available; using the numpy reference")
+    return renderer, description
 
 
 def load_volume(volume_size):
