@@ -486,23 +486,31 @@ bool next_subpiece(Ray r, inout Walk w, bool same_segment) {
     }
 }
 
-// The next piece of the walk: its bin, its step ratio (length / opacity unit) and its middle
-// (voxel coordinates). False at the end (of the current segment with same_segment).
+// The next piece of the current sub-piece (there is one after next_subpiece() returned true,
+// until this returns true for its last): its bin, its step ratio (length / opacity unit) and
+// its middle (voxel coordinates).
+bool walk_piece(Ray r, inout Walk w, out int bin, out float ratio, out vec3 pos) {
+    int b = w.bin;
+    w.bin += w.bstep;
+    float frac = 1.0, t = 0.5;
+    if (!w.level) {
+        float lo = max(float(b), w.xmin), hi = min(float(b + 1), w.xmax);
+        frac = max(hi - lo, 0.0) / (w.xmax - w.xmin);
+        t = (0.5 * (lo + hi) - w.xa) / (w.xb - w.xa);
+    }
+    bin = b;
+    ratio = frac * w.len;
+    pos = clamp(r.a + r.g * (w.za + t * (w.zb - w.za)), vec3(0.0), vec3(u_dims - 1));
+    return b == w.bin_end;
+}
+
+// The next piece of the walk, as walk_piece(). False at the end (of the current segment with
+// same_segment).
 bool walk_next(Ray r, inout Walk w, bool same_segment, out int bin, out float ratio,
                out vec3 pos) {
     for (;;) {
         if (w.bin != w.bin_end + w.bstep) {
-            int b = w.bin;
-            w.bin += w.bstep;
-            float frac = 1.0, t = 0.5;
-            if (!w.level) {
-                float lo = max(float(b), w.xmin), hi = min(float(b + 1), w.xmax);
-                frac = max(hi - lo, 0.0) / (w.xmax - w.xmin);
-                t = (0.5 * (lo + hi) - w.xa) / (w.xb - w.xa);
-            }
-            bin = b;
-            ratio = frac * w.len;
-            pos = clamp(r.a + r.g * (w.za + t * (w.zb - w.za)), vec3(0.0), vec3(u_dims - 1));
+            walk_piece(r, w, bin, ratio, pos);
             return true;
         }
         if (!next_subpiece(r, w, same_segment)) {

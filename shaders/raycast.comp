@@ -129,10 +129,12 @@ void main() {
         // back from the end of the forward pass's last segment (its sum counts all of it)
         vec2 zr = walk_range(r);
         Walk w = walk_begin(r, fwd.y, zr.x);
-        int b;
-        float ratio;
-        vec3 pos;
-        while (fwd.y > zr.x && walk_next(r, w, false, b, ratio, pos)) {
+        while (fwd.y > zr.x && next_subpiece(r, w, false)) {
+          for (bool last = false; !last;) {
+            int b;
+            float ratio;
+            vec3 pos;
+            last = walk_piece(r, w, b, ratio, pos);
 #else
         for (int k = int(fwd.y); k >= kr.x; --k) {
             int b;
@@ -158,14 +160,22 @@ void main() {
             if (g != 0.0) atomicAdd(g_grad[b], g);
 #endif
         }
+#ifdef PREINT
+        }
+#endif
 #else
 #ifdef PREINT
         vec2 zr = walk_range(r);
         Walk w = walk_begin(r, zr.x, zr.y);
-        int b;
-        float ratio;
-        vec3 pos;
-        while (zr.y > zr.x && walk_next(r, w, false, b, ratio, pos)) {
+        bool walking = zr.y > zr.x;
+        // one sub-piece (one interpolation) per outer iteration, its pieces (one per bin it
+        // crosses) in the inner loop: the interpolation is not repeated, masked, for every piece
+        while (walking && next_subpiece(r, w, false)) {
+          for (;;) {
+            int b;
+            float ratio;
+            vec3 pos;
+            bool last = walk_piece(r, w, b, ratio, pos);
             float e = optical_depth(b, ratio);
 #else
 #ifdef SKIP
@@ -247,8 +257,15 @@ void main() {
                     if (e2 < OPAQUE_DEPTH) tau_sum += e2;
                 }
 #endif
+#ifdef PREINT
+                walking = false;
+#endif
                 break;
             }
+#ifdef PREINT
+            if (last) break;
+          }
+#endif
         }
 #if defined(PREINT) && defined(WEIGHTS)
         z_last = zr.y > zr.x ? w.z : zr.x;
