@@ -10,6 +10,7 @@
 //   HW_FILTER      trilinear filtering by the texture unit (image passes only)
 //   REGION_MASK    a pixel mask (R8UI) restricts the pixels inside u_region_box further
 //   TF2D           2D transfer function: bins are b * Ng + c over value x gradient magnitude
+//   CELL_LAYOUT    the data texture holds four corners of a cell per texel (see fetch4)
 // and, for every program, the table of vdtf/gl/bindings.py: UNIT_* (texture units),
 // BINDING_* (storage buffers), LOCAL_SIZE (compute workgroup edge), AMBIENT and DIFFUSE.
 
@@ -135,6 +136,22 @@ float depth_of_slice(int k) {
 
 // A voxel's value relative to the low end of the range, v - lo: interpolating these instead
 // of the raw values keeps float32 precise for data far from zero (e.g. 1e5 + small changes).
+#if CELL_LAYOUT
+// CELL_LAYOUT (vdtf/gl/textures.py): texel (i, j, k) holds the four corners of the face z = k of
+// the cell at (i, j, k), v(i, j, k), v(i+1, j, k), v(i, j+1, k), v(i+1, j+1, k) (neighbours past
+// the edge repeat the edge), so a trilinear interpolation takes two fetches instead of eight.
+vec4 fetch4(ivec3 i) {
+    vec4 v = vec4(texelFetch(u_volume, i, 0));
+#if HAS_NONFINITE
+    v = mix(v, mix(vec4(u_range.x), vec4(u_range.y), greaterThan(v, vec4(0.0))), isinf(v));
+#endif
+    return v - u_range.x;
+}
+
+float fetch(ivec3 i) {
+    return fetch4(i).x;
+}
+#else
 float fetch(ivec3 i) {
     float v = float(texelFetch(u_volume, i, 0).r);
 #if HAS_NONFINITE
@@ -142,6 +159,7 @@ float fetch(ivec3 i) {
 #endif
     return v - u_range.x;
 }
+#endif
 
 float lerp(float a, float b, float t) {
     return a * (1.0 - t) + b * t;
@@ -159,6 +177,16 @@ float interpolate(vec3 c) {
 #if HW_FILTER
     return texture(u_filtered, (c + 0.5) / vec3(u_dims)).r * u_filter_scale.x
            + (u_filter_scale.y - u_range.x);
+#elif INTERP_LINEAR && CELL_LAYOUT
+    // the same arithmetic as below, on the same corners
+    ivec3 i0 = min(ivec3(floor(c)), u_dims - 2);
+    vec3 f = c - vec3(i0);
+    vec4 q0 = fetch4(i0), q1 = fetch4(i0 + ivec3(0, 0, 1));
+    float c00 = lerp(q0.x, q0.y, f.x);
+    float c10 = lerp(q0.z, q0.w, f.x);
+    float c01 = lerp(q1.x, q1.y, f.x);
+    float c11 = lerp(q1.z, q1.w, f.x);
+    return lerp(lerp(c00, c10, f.y), lerp(c01, c11, f.y), f.z);
 #elif INTERP_LINEAR
     ivec3 i0 = min(ivec3(floor(c)), u_dims - 2);
     vec3 f = c - vec3(i0);

@@ -32,7 +32,7 @@ from .context import (GLUnavailableError, context_platform, create_context,
                       current_egl_context, default_memory_budget, egl_context)
 from .resources import MAX_CACHED, Resources
 from .slice_pass import composite_slices, gather_histogram, read_image, scatter_histogram
-from .textures import VolumeTextures, check_memory_budget, check_on_large
+from .textures import VolumeTextures, check_data_layout, check_memory_budget, check_on_large
 
 __all__ = ["Renderer", "HISTOGRAM_METHODS", "RENDER_METHODS", "FILTERINGS"]
 
@@ -84,6 +84,12 @@ class Renderer:
         the size, the budget and these keywords; ``"downsample"`` uploads every ``f``-th voxel
         (the smallest ``f`` that fits) with a :class:`vdtf.gl.textures.DownsampledWarning`,
         and ``vh.info["downsampled"]`` gives the dims that were drawn.
+    data_layout : {"auto", "cell", "voxel"}
+        How the data texture holds the values: ``"cell"`` four a texel (a cell face's corners,
+        so the shader's trilinear interpolation takes two fetches instead of eight, about twice
+        as fast on llvmpipe, at four times the memory), ``"voxel"`` one a texel, ``"auto"``
+        (default) cells where four times the data texture fits ``memory_budget``. Both give
+        bit-identical results (:func:`vdtf.gl.textures.cell_corners`).
 
     Attributes
     ----------
@@ -110,7 +116,8 @@ class Renderer:
     ...     vh = r.visibility_histogram(vol, tf, cam, bins=16, slices=32)
     """
 
-    def __init__(self, size=None, *, context=None, memory_budget=None, on_large="error"):
+    def __init__(self, size=None, *, context=None, memory_budget=None, on_large="error",
+                 data_layout="auto"):
         from ..camera import Camera
 
         # the camera validates a size as it does its own
@@ -123,6 +130,7 @@ class Renderer:
                                 f"{type(context).__name__}")
         self.memory_budget = check_memory_budget(memory_budget)
         self.on_large = check_on_large(on_large)
+        self.data_layout = check_data_layout(data_layout)
         self._own_context = context is None
         self.ctx = create_context() if context is None else context
         self._released = False
@@ -299,7 +307,7 @@ class Renderer:
             budget, source = default_memory_budget(self.ctx)
         self._textures = VolumeTextures(self.ctx, volume, self.max_3d_texture_size,
                                         budget=budget, on_large=self.on_large,
-                                        budget_source=source)
+                                        budget_source=source, layout=self.data_layout)
         self.stats["uploads"] += 1
         return self._textures
 
@@ -327,7 +335,8 @@ class Renderer:
         masked = prep.region is not None and prep.region.mask is not None
         defines = dict(DATA_KIND=tex.kind, INTERP_LINEAR=int(interpolation == "linear"),
                        HAS_NONFINITE=int(bool(volume.has_nonfinite) and tex.kind == 0),
-                       SHADING=0, HW_FILTER=0, REGION_MASK=int(masked))
+                       SHADING=0, HW_FILTER=0, REGION_MASK=int(masked),
+                       CELL_LAYOUT=int(tex.cell))
         return prep, tex, defines
 
     def _skip_flags(self, prep, tex, skip_threshold):

@@ -26,10 +26,16 @@ from ..validation import check_choice, check_real
 
 __all__ = ["VolumeTextures", "TEX_FORMAT", "FILTER_FORMAT", "rebase_on_upload",
            "rebased_float32", "ON_LARGE", "DownsampledWarning", "UploadPlan", "plan_upload",
-           "texture_bytes", "downsample", "check_memory_budget", "check_on_large"]
+           "texture_bytes", "downsample", "check_memory_budget", "check_on_large",
+           "DATA_LAYOUTS", "check_data_layout", "cell_corners"]
 
 #: What a renderer does with a volume over its memory budget or texture limit.
 ON_LARGE = ("error", "downsample")
+
+#: Layouts of the data texture: ``"cell"`` (four values a texel, the corners of a cell's face,
+#: so that a trilinear interpolation takes two fetches instead of eight; four times the memory),
+#: ``"voxel"`` (one value a texel), ``"auto"`` (cells where they fit the memory budget).
+DATA_LAYOUTS = ("auto", "cell", "voxel")
 
 #: Uploads at least this large check the driver's error flag for GL_OUT_OF_MEMORY.
 _CHECKED_UPLOAD_BYTES = 256 * 2**20
@@ -132,6 +138,35 @@ def check_memory_budget(value):
 def check_on_large(value):
     """Validate ``on_large``: one of :data:`ON_LARGE`."""
     return check_choice(value, "on_large", ON_LARGE)
+
+
+def check_data_layout(value):
+    """Validate ``data_layout``: one of :data:`DATA_LAYOUTS`."""
+    return check_choice(value, "data_layout", DATA_LAYOUTS)
+
+
+def cell_corners(data):
+    """The cell layout of ``data`` (``(nz, ny, nx)``): an ``(nz, ny, nx, 4)`` array whose
+    texel ``(k, j, i)`` holds ``v(i, j, k), v(i+1, j, k), v(i, j+1, k), v(i+1, j+1, k)``, the
+    corners of the face ``z = k`` of the cell at ``(i, j, k)``; a neighbour past the last voxel
+    of an axis repeats that voxel (trilinear interpolation never weights it: common.glsl
+    clamps the cell index to ``n − 2``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> cell_corners(np.arange(4, dtype=np.uint8).reshape(1, 2, 2))[0, 0, 0].tolist()
+    [0, 1, 2, 3]
+    """
+    out = np.empty(data.shape + (4,), dtype=data.dtype)
+    for c, (dy, dx) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+        src = data
+        if dx:
+            src = np.concatenate([src[:, :, 1:], src[:, :, -1:]], axis=2)
+        if dy:
+            src = np.concatenate([src[:, 1:], src[:, -1:]], axis=1)
+        out[..., c] = src
+    return out
 
 
 def texture_bytes(shape, dtype, *, rebased=False):
@@ -263,12 +298,18 @@ class VolumeTextures:
         What a volume over the budget or the limit gets (:func:`plan_upload`).
     budget_source : str, optional
         Where the budget comes from, for messages.
+    layout : {"auto", "cell", "voxel"}
+        The data texture's layout (:data:`DATA_LAYOUTS`); ``"auto"``: cells where four times the
+        data texture fits the budget, else voxels.
 
     Attributes
     ----------
     data : moderngl.Texture3D
         The values in the data's own dtype (uint8 stays one byte a voxel), or float32
-        ``(v − lo)·2^k`` where :func:`rebase_on_upload` says so.
+        ``(v − lo)·2^k`` where :func:`rebase_on_upload` says so; in the cell layout four of them
+        a texel (:func:`cell_corners`).
+    cell : bool
+        Whether ``data`` has the cell layout (``CELL_LAYOUT`` of ``common.glsl``).
     kind : int
         ``DATA_KIND`` of ``common.glsl`` (0 float, 1 unsigned, 2 signed integers).
     value_range : tuple of float
@@ -296,7 +337,7 @@ class VolumeTextures:
     """
 
     def __init__(self, ctx, volume, max_size, *, budget=None, on_large="error",
-                 budget_source=None):
+                 budget_source=None, layout="auto"):
         data = volume.data
         fmt = TEX_FORMAT.get(data.dtype)
         if fmt is None and data.dtype.kind not in "uif":
@@ -305,6 +346,7 @@ class VolumeTextures:
         self.key = None
         self.budget = budget
         self.budget_source = budget_source
+        self.layout = check_data_layout(layout)
         self.data = self.gradient = self.filtered = None
         self.plan = plan_upload(volume, max_size=max_size, budget=budget, on_large=on_large,
                                 budget_source=budget_source)
@@ -329,7 +371,14 @@ class VolumeTextures:
             data, self.value_range = rebased_float32(volume)
             fmt = TEX_FORMAT[np.dtype(np.float32)]
         data = np.ascontiguousarray(data)
-        tex = self._texture((nx, ny, nz), 1, data, fmt[0], f"{nx}x{ny}x{nz} {data.dtype} volume")
+        self.cell = self.layout == "cell" or (
+            self.layout == "auto" and (self.budget is None or 4 * data.nbytes <= self.budget))
+        if self.cell:
+            tex = self._texture((nx, ny, nz), 4, cell_corners(data), fmt[0],
+                                f"{nx}x{ny}x{nz} {data.dtype} volume (cell layout)")
+        else:
+            tex = self._texture((nx, ny, nz), 1, data, fmt[0],
+                                f"{nx}x{ny}x{nz} {data.dtype} volume")
         tex.filter = (_NEAREST, _NEAREST)
         tex.repeat_x = tex.repeat_y = tex.repeat_z = False
         self.data = tex
@@ -486,6 +535,7 @@ class VolumeTextures:
         new.ctx = ctx
         new.key = None
         new.budget, new.budget_source = self.budget, self.budget_source
+        new.layout = self.layout
         new.data = new.gradient = new.filtered = None
         new.plan, new.proxy = self.plan, self.proxy
         new._ref = weakref.ref(volume)

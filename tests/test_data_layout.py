@@ -1,0 +1,96 @@
+"""The data texture's two layouts (``Renderer(data_layout=...)``).
+
+The cell layout holds four values a texel, the corners of a cell's face, so that the shader's
+trilinear interpolation takes two fetches instead of eight. It interpolates the same corners with
+the same arithmetic, so every pass must give bit-identical results in both layouts: that is what
+these tests state.
+"""
+
+import numpy as np
+import pytest
+
+import vdtf
+from vdtf.gl.textures import DATA_LAYOUTS, cell_corners
+
+TF = vdtf.GaussianMixture([0.3, 0.6, 0.85], [0.05, 0.04, 0.06], [0.3, 0.6, 0.9])
+
+
+def test_cell_corners_are_the_face_corners_with_the_edge_repeated():
+    rng = np.random.default_rng(3)
+    data = rng.integers(0, 255, size=(3, 4, 5), dtype=np.uint8)   # (nz, ny, nx)
+    out = cell_corners(data)
+    assert out.shape == (3, 4, 5, 4) and out.dtype == np.uint8
+    nz, ny, nx = data.shape
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx):
+                i1, j1 = min(i + 1, nx - 1), min(j + 1, ny - 1)
+                expect = [data[k, j, i], data[k, j, i1], data[k, j1, i], data[k, j1, i1]]
+                assert out[k, j, i].tolist() == expect, (k, j, i)
+
+
+def _volumes():
+    rng = np.random.default_rng(7)
+    smooth = vdtf.datasets.noise((14, 12, 10), seed=2, smoothness=1.5)
+    lo, hi = smooth.value_range
+    u8 = np.round(255 * (smooth.data - lo) / (hi - lo)).astype(np.uint8)
+    f32 = smooth.data.copy()
+    f32[3, 4, 5] = np.nan
+    f32[6, 2, 1] = np.inf
+    f32[9, 7, 3] = -np.inf
+    yield "uint8", vdtf.Volume(u8, spacing=(1.0, 0.8, 1.3))
+    yield "uint16", vdtf.Volume((u8.astype(np.uint16) * 200 + 7))
+    yield "int16", vdtf.Volume((u8.astype(np.int16) * 100 - 12000))
+    yield "float32 with NaN and inf", vdtf.Volume(f32, value_range=(float(lo), float(hi)))
+    yield "float64 (rebased)", vdtf.Volume(smooth.data.astype(np.float64) * 1e6 + 3e9)
+    yield "uint8 constant", vdtf.Volume(np.full((6, 5, 4), 9, np.uint8), value_range=(0, 20))
+    del rng
+
+
+@pytest.mark.parametrize("name,vol", list(_volumes()), ids=[n for n, _ in _volumes()])
+def test_cell_and_voxel_layouts_agree_bit_for_bit(gl_context, name, vol):
+    cam = vdtf.Camera.orbit(35, 25, size=(20, 18))
+    out = {}
+    for layout in ("cell", "voxel"):
+        with vdtf.Renderer(context=gl_context, data_layout=layout) as r:
+            res = {}
+            for interp in ("linear", "nearest"):
+                kw = dict(bins=32, slices=24, interpolation=interp)
+                res[interp, "vh"] = r.visibility_histogram(vol, TF, cam, method="compute",
+                                                           **kw).values
+                res[interp, "scatter"] = r.visibility_histogram(vol, TF, cam, method="scatter",
+                                                                **kw).values
+                res[interp, "preint"] = r.visibility_histogram(
+                    vol, TF, cam, method="compute", integration="preintegrated", substeps=2,
+                    **kw).values
+                res[interp, "grad"] = r.visibility_gradient(
+                    vol, TF, cam, np.linspace(0, 1, 32), **kw).grad_opacity
+                res[interp, "image"] = r.render(vol, TF, cam, **kw)
+                res[interp, "slices"] = r.render(vol, TF, cam, method="slices", **kw)
+            out[layout] = res
+            assert r._textures.cell == (layout == "cell")
+    for key, cell in out["cell"].items():
+        np.testing.assert_array_equal(cell, out["voxel"][key], err_msg=f"{name}: {key}")
+    # and the layouts measure something: the scene is not empty
+    assert out["cell"]["linear", "vh"].sum() > 0
+
+
+def test_auto_takes_cells_only_where_four_times_the_data_fits(gl_context):
+    vol = vdtf.datasets.shells(16)                     # 16 KiB of float32
+    cam = vdtf.Camera.orbit(size=(8, 8))
+    with vdtf.Renderer(context=gl_context) as r:
+        r.render(vol, TF, cam, bins=16, slices=8)
+        assert r._textures.cell                        # the default budget holds 64 KiB
+    with vdtf.Renderer(context=gl_context, memory_budget=4 * 16 * 2**10) as r:
+        r.render(vol, TF, cam, bins=16, slices=8)
+        assert r._textures.cell and r._textures.nbytes == 4 * 16 * 2**10
+    with vdtf.Renderer(context=gl_context, memory_budget=4 * 16 * 2**10 - 1) as r:
+        r.render(vol, TF, cam, bins=16, slices=8)
+        assert not r._textures.cell and r._textures.nbytes == 16 * 2**10
+
+
+def test_data_layout_is_checked(gl_context):
+    assert DATA_LAYOUTS == ("auto", "cell", "voxel")
+    for bad, exc in (("cells", ValueError), (None, TypeError), (4, TypeError)):
+        with pytest.raises(exc, match="data_layout"):
+            vdtf.Renderer(context=gl_context, data_layout=bad)
