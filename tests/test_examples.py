@@ -17,6 +17,7 @@ CASES = {
     "fig6_convergence": (TINY + ["--maxiter", "2"], "fig6_convergence.png"),
     "fig8_flow": (TINY + ["--maxiter", "2"], "fig8_flow.png"),
     "fig9_layers": (TINY + ["--maxiter", "2", "--grid", "24"], "fig9_layers.png"),
+    "gallery_rings": (TINY + ["--converged", "48"], "tooth_rings.png"),
     "targets_foot": (TINY + ["--maxiter", "2", "--volume-size", "24"], "targets_foot.png"),
 }
 
