@@ -59,6 +59,7 @@ ivec3 brick_of(vec3 c) {
 bool brick_visible(ivec3 b) {
     return texelFetch(u_bricks, b, 0).r != 0u;
 }
+
 #endif
 
 // Whether pixel p (GL coordinates, row 0 at the bottom) belongs to the region being measured
@@ -133,6 +134,43 @@ ivec2 slice_range(Ray r) {
 float depth_of_slice(int k) {
     return (float(k) + 0.5) * u_ds;
 }
+
+#ifdef SKIP
+// The first slice index from k towards kend (step +1 or -1) whose sample lies in a visible
+// brick, kend + step when there is none. A sample in a skipped brick is passed over, and so are
+// the next ones certainly in the same brick (1e-3 voxel inside the face where the ray leaves
+// it); a flag is fetched once per brick crossed.
+int first_visible_slice(Ray r, int k, int kend, int step) {
+    float margin = 1e-3 / max(max(abs(r.g.x), abs(r.g.y)), max(abs(r.g.z), 1e-30));
+    for (; step * (kend - k) >= 0; k += step) {
+        ivec3 bk = brick_of(r.a + r.g * depth_of_slice(k));
+        if (brick_visible(bk)) return k;
+        float zx = step > 0 ? 3.0e38 : -3.0e38;  // depth where the ray leaves the brick
+        for (int i = 0; i < 3; ++i) {
+            float g = r.g[i] * float(step);
+            if (abs(g) <= 1e-30) continue;
+            float face = float(BRICK * (g > 0.0 ? bk[i] + 1 : bk[i]));
+            float z = (face - r.a[i]) / r.g[i];
+            zx = step > 0 ? min(zx, z) : max(zx, z);
+        }
+        if (step > 0)
+            k = max(k, int(min(ceil((zx - margin) / u_ds - 0.5) - 1.0, float(kend))));
+        else
+            k = min(k, int(max(floor((zx + margin) / u_ds - 0.5) + 1.0, float(kend))));
+    }
+    return k;
+}
+
+// Empty-space skipping of the sampled passes: the slices [k0, k1] of a ray shrink to those from
+// its first to its last sample in a visible brick. Every sample left out lies in a skipped brick
+// (the bound of vdtf/gl/bricks.py holds); the empty space between visible bricks is sampled.
+ivec2 visible_slice_range(Ray r, ivec2 kr) {
+    if (kr.y < kr.x) return kr;
+    int k0 = first_visible_slice(r, kr.x, kr.y, 1);
+    if (k0 > kr.y) return ivec2(0, -1);
+    return ivec2(k0, first_visible_slice(r, kr.y, k0, -1));
+}
+#endif
 
 // A voxel's value relative to the low end of the range, v - lo: interpolating these instead
 // of the raw values keeps float32 precise for data far from zero (e.g. 1e5 + small changes).

@@ -136,13 +136,12 @@ void main() {
             vec3 pos;
             last = walk_piece(r, w, b, ratio, pos);
 #else
+#ifdef SKIP
+        kr = visible_slice_range(r, kr);  // as the forward pass clipped it
+#endif
         for (int k = int(fwd.y); k >= kr.x; --k) {
             int b;
             vec3 pos;
-#ifdef SKIP
-            // the samples the forward pass skipped: those in a skipped brick
-            if (!brick_visible(brick_of(r.a + r.g * depth_of_slice(k)))) continue;
-#endif
             if (!classify(r, depth_of_slice(k), b, pos)) continue;
             float ratio = r.ratio;
 #endif
@@ -179,37 +178,11 @@ void main() {
             float e = optical_depth(b, ratio);
 #else
 #ifdef SKIP
-        float skip_margin = 1e-3 / max(max(abs(r.g.x), abs(r.g.y)), max(abs(r.g.z), 1e-30));
-        ivec3 skip_brick = ivec3(-1);
-        bool skip_visible = true;
+        kr = visible_slice_range(r, kr);
 #endif
         for (int k = kr.x; k <= kr.y; ++k) {
             int b;
             vec3 pos;
-#ifdef SKIP
-            {
-                // a sample in a skipped brick is skipped, and so are the next ones that are
-                // certainly in it (1e-3 voxel inside its far face); the rest are tested again
-                vec3 cs = r.a + r.g * depth_of_slice(k);
-                ivec3 bk = brick_of(cs);
-                if (bk != skip_brick) {  // a flag is fetched only where the brick changes
-                    skip_brick = bk;
-                    skip_visible = brick_visible(bk);
-                }
-                if (!skip_visible) {
-                    float zx = 3.0e38;
-                    for (int i = 0; i < 3; ++i) {
-                        if (r.g[i] > 1e-30)
-                            zx = min(zx, (float(BRICK * (bk[i] + 1)) - r.a[i]) / r.g[i]);
-                        else if (r.g[i] < -1e-30)
-                            zx = min(zx, (float(BRICK * bk[i]) - r.a[i]) / r.g[i]);
-                    }
-                    float kx = ceil((zx - skip_margin) / u_ds - 0.5) - 1.0;
-                    k = max(k, int(min(kx, float(kr.y))));
-                    continue;
-                }
-            }
-#endif
             if (!classify(r, depth_of_slice(k), b, pos)) continue;
             float e = optical_depth(b, r.ratio);
 #endif
