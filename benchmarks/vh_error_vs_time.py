@@ -245,8 +245,17 @@ def integration_study(rnd, args):
             for spv, t, err in pts["preintegrated"]:
                 need = _interp_loglog(s_spv, s_err, err)
                 t_need = None if need is None else _interp_loglog_time(s_spv, s_t, need)
+                # point sampling's error at the same time (log-log along its time axis; None
+                # outside the times it was measured at)
+                order = np.argsort(s_t)
+                ts, es = np.asarray(s_t)[order], np.asarray(s_err)[order]
+                e_same = None
+                if ts[0] <= t <= ts[-1]:
+                    e_same = float(np.exp(np.interp(np.log(t), np.log(ts),
+                                                    np.log(np.maximum(es, 1e-300)))))
                 table.append(dict(dataset=name, bells=width, spv=spv, error=err, seconds=t,
-                                  sampled_spv=need, sampled_seconds=t_need))
+                                  sampled_spv=need, sampled_seconds=t_need,
+                                  sampled_error_same_time=e_same))
     if not out_rows:
         return
     with open(args.output / "vh_integration.csv", "w", newline="") as fh:
@@ -255,17 +264,25 @@ def integration_study(rnd, args):
         w.writerows(out_rows)
     print("\npre-integration against point sampling at equal error (compute path):")
     print("| data | bells | pre-integrated spv | error | time [ms] | sampled spv for that "
-          "error | samples ratio | sampled time [ms] | time ratio |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "error | samples ratio | sampled time [ms] | time ratio | sampled error at equal "
+          "time |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for x in table:
         if x["sampled_spv"] is None:
-            best = min(e for d, b, i, v, tt, e in _rows_of(out_rows, x, "sampled"))
-            more = f"beyond {SPV[-1]:g}" if x["error"] < best else f"below {SPV[0]:g}"
-            cells = [more, "-", "-", "-"]
+            srows = _rows_of(out_rows, x, "sampled")
+            best = min(e for d, b, i, v, tt, e in srows)
+            if x["error"] < best:   # lower bounds: point sampling at its finest is still worse
+                v_max, t_max = max((v, tt) for d, b, i, v, tt, e in srows)
+                cells = [f"beyond {SPV[-1]:g}", f"> {v_max / x['spv']:.1f}×",
+                         f"> {1e3 * t_max:.1f}", f"> {t_max / x['seconds']:.2f}×"]
+            else:
+                cells = [f"below {SPV[0]:g}", "-", "-", "-"]
         else:
             cells = [f"{x['sampled_spv']:.2f}", f"{x['sampled_spv'] / x['spv']:.2f}×",
                      f"{1e3 * x['sampled_seconds']:.1f}",
                      f"{x['sampled_seconds'] / x['seconds']:.2f}×"]
+        e_same = x["sampled_error_same_time"]
+        cells.append("-" if e_same is None else f"{e_same:.2e}")
         print(f"| {x['dataset']} | {x['bells']} | {x['spv']:.2f} | {x['error']:.2e} | "
               f"{1e3 * x['seconds']:.1f} | " + " | ".join(cells) + " |")
     plot_study(out_rows, args.output / "vh_integration.png")

@@ -10,7 +10,8 @@
 //   HW_FILTER      trilinear filtering by the texture unit (image passes only)
 //   REGION_MASK    a pixel mask (R8UI) restricts the pixels inside u_region_box further
 //   TF2D           2D transfer function: bins are b * Ng + c over value x gradient magnitude
-//   CELL_LAYOUT    the data texture holds four corners of a cell per texel (see fetch4)
+//   CELL_LAYOUT    0 one value a texel; 1 a cell face's four corners (fetch4); 2 all eight
+//                  corners of a uint8 cell (unpack_face)
 // and, for every program, the table of vdtf/gl/bindings.py: UNIT_* (texture units),
 // BINDING_* (storage buffers), LOCAL_SIZE (compute workgroup edge), AMBIENT and DIFFUSE.
 
@@ -187,8 +188,20 @@ vec4 fetch4(ivec3 i) {
 }
 
 float fetch(ivec3 i) {
+#if CELL_LAYOUT == 2
+    return float(texelFetch(u_volume, i, 0).r & 255u) - u_range.x;
+#else
     return fetch4(i).x;
+#endif
 }
+
+#if CELL_LAYOUT == 2
+// CELL_LAYOUT 2: uint8 data, all eight corners of the cell in one RG32UI texel (byte c of word
+// w: corner c of fetch4's order on the face z = k + w)
+vec4 unpack_face(uint t) {
+    return vec4(uvec4(t, t >> 8u, t >> 16u, t >> 24u) & 255u) - u_range.x;
+}
+#endif
 #else
 float fetch(ivec3 i) {
     float v = float(texelFetch(u_volume, i, 0).r);
@@ -219,7 +232,12 @@ float interpolate(vec3 c) {
     // the same arithmetic as below, on the same corners
     ivec3 i0 = min(ivec3(floor(c)), u_dims - 2);
     vec3 f = c - vec3(i0);
+#if CELL_LAYOUT == 2
+    uvec2 t = texelFetch(u_volume, i0, 0).rg;
+    vec4 q0 = unpack_face(t.x), q1 = unpack_face(t.y);
+#else
     vec4 q0 = fetch4(i0), q1 = fetch4(i0 + ivec3(0, 0, 1));
+#endif
     float c00 = lerp(q0.x, q0.y, f.x);
     float c10 = lerp(q0.z, q0.w, f.x);
     float c01 = lerp(q1.x, q1.y, f.x);

@@ -69,24 +69,49 @@ def test_cell_and_voxel_layouts_agree_bit_for_bit(gl_context, name, vol):
                 res[interp, "slices"] = r.render(vol, TF, cam, method="slices", **kw)
             out[layout] = res
             assert r._textures.cell == (layout == "cell")
+            # uint8 data packs all eight corners of a cell in one texel, other data a face's four
+            expect = 0 if layout == "voxel" else (2 if vol.data.dtype == np.uint8 else 1)
+            assert r._textures.cell_layout == expect
     for key, cell in out["cell"].items():
         np.testing.assert_array_equal(cell, out["voxel"][key], err_msg=f"{name}: {key}")
     # and the layouts measure something: the scene is not empty
     assert out["cell"]["linear", "vh"].sum() > 0
 
 
-def test_auto_takes_cells_only_where_four_times_the_data_fits(gl_context):
+def test_auto_takes_cells_only_where_they_take_a_quarter_of_the_budget(gl_context):
     vol = vdtf.datasets.shells(16)                     # 16 KiB of float32
     cam = vdtf.Camera.orbit(size=(8, 8))
     with vdtf.Renderer(context=gl_context) as r:
         r.render(vol, TF, cam, bins=16, slices=8)
         assert r._textures.cell                        # the default budget holds 64 KiB
-    with vdtf.Renderer(context=gl_context, memory_budget=4 * 16 * 2**10) as r:
+    # cells of 64 KiB need a budget of four times that
+    with vdtf.Renderer(context=gl_context, memory_budget=16 * 16 * 2**10) as r:
         r.render(vol, TF, cam, bins=16, slices=8)
         assert r._textures.cell and r._textures.nbytes == 4 * 16 * 2**10
-    with vdtf.Renderer(context=gl_context, memory_budget=4 * 16 * 2**10 - 1) as r:
+    with vdtf.Renderer(context=gl_context, memory_budget=16 * 16 * 2**10 - 1) as r:
         r.render(vol, TF, cam, bins=16, slices=8)
         assert not r._textures.cell and r._textures.nbytes == 16 * 2**10
+
+
+def test_uint8_cells_take_eight_times_the_voxels(gl_context):
+    vol = vdtf.Volume(np.arange(6 * 5 * 4, dtype=np.uint8).reshape(6, 5, 4))
+    cam = vdtf.Camera.orbit(size=(8, 8))
+    with vdtf.Renderer(context=gl_context, memory_budget=4 * 8 * 120) as r:
+        r.render(vol, TF, cam, bins=16, slices=8)
+        assert r._textures.cell_layout == 2 and r._textures.nbytes == 8 * 120
+    with vdtf.Renderer(context=gl_context, memory_budget=4 * 8 * 120 - 1) as r:
+        r.render(vol, TF, cam, bins=16, slices=8)
+        assert r._textures.cell_layout == 0 and r._textures.nbytes == 120
+
+
+def test_auto_keeps_large_volumes_in_voxels():
+    # decided from the bytes alone: 256 MiB of cells is the most "auto" takes
+    from vdtf.gl.textures import CELL_AUTO_MAX_BYTES, cell_factor
+
+    assert CELL_AUTO_MAX_BYTES == 256 * 2**20
+    assert cell_factor(np.uint8) == 8 and cell_factor(np.float32) == 4
+    assert cell_factor(np.uint8) * 256**3 <= CELL_AUTO_MAX_BYTES        # a 256³ CT: cells
+    assert cell_factor(np.uint8) * 512**3 > CELL_AUTO_MAX_BYTES         # 512³: voxels
 
 
 def test_data_layout_is_checked(gl_context):

@@ -174,12 +174,22 @@ def test_volume_uploaded_once(renderer):
     assert renderer._volume_tex is not tex
 
 
-def test_texture_dtype_follows_data(renderer):
+def test_texture_dtype_follows_data(gl_context):
     cam = vdtf.Camera.orbit(size=(4, 4))
-    for dtype, nbytes in [(np.uint8, 1), (np.uint16, 2), (np.int16, 2), (np.float32, 4)]:
-        vol = vdtf.Volume(np.arange(64, dtype=dtype).reshape(4, 4, 4))
-        renderer.visibility_histogram(vol, TF, cam, bins=8, slices=4)
-        assert renderer._volume_tex.dtype[-1] == str(nbytes)
+    # one value a texel in the data's own type; in the cell layout (the default where it fits)
+    # four of them, or a uint8 cell's eight corners packed in two 32-bit words
+    for layout in ("voxel", "cell"):
+        with vdtf.Renderer(context=gl_context, data_layout=layout) as r:
+            for dtype, nbytes in [(np.uint8, 1), (np.uint16, 2), (np.int16, 2), (np.float32, 4)]:
+                vol = vdtf.Volume(np.arange(64, dtype=dtype).reshape(4, 4, 4))
+                r.visibility_histogram(vol, TF, cam, bins=8, slices=4)
+                tex = r._volume_tex
+                if layout == "voxel":
+                    assert tex.dtype[-1] == str(nbytes) and tex.components == 1
+                elif dtype == np.uint8:
+                    assert tex.dtype == "u4" and tex.components == 2
+                else:
+                    assert tex.dtype[-1] == str(nbytes) and tex.components == 4
 
 
 def test_thousand_calls_leave_nothing_behind(renderer):

@@ -85,11 +85,13 @@ class Renderer:
         (the smallest ``f`` that fits) with a :class:`vdtf.gl.textures.DownsampledWarning`,
         and ``vh.info["downsampled"]`` gives the dims that were drawn.
     data_layout : {"auto", "cell", "voxel"}
-        How the data texture holds the values: ``"cell"`` four a texel (a cell face's corners,
-        so the shader's trilinear interpolation takes two fetches instead of eight, about twice
-        as fast on llvmpipe, at four times the memory), ``"voxel"`` one a texel, ``"auto"``
-        (default) cells where four times the data texture fits ``memory_budget``. Both give
-        bit-identical results (:func:`vdtf.gl.textures.cell_corners`).
+        How the data texture holds the values: ``"cell"`` a cell's corners a texel, so the
+        shader's trilinear interpolation takes one fetch instead of eight for uint8 data (all
+        eight corners, eight times the memory) and two for other data (a face's four, four
+        times the memory), about twice as fast on llvmpipe; ``"voxel"`` one value a texel;
+        ``"auto"`` (default) cells where they take at most a quarter of ``memory_budget`` and
+        256 MiB (:data:`vdtf.gl.textures.CELL_AUTO_MAX_BYTES`). Both give bit-identical results
+        (:func:`vdtf.gl.textures.cell_corners`).
 
     Attributes
     ----------
@@ -336,7 +338,7 @@ class Renderer:
         defines = dict(DATA_KIND=tex.kind, INTERP_LINEAR=int(interpolation == "linear"),
                        HAS_NONFINITE=int(bool(volume.has_nonfinite) and tex.kind == 0),
                        SHADING=0, HW_FILTER=0, REGION_MASK=int(masked),
-                       CELL_LAYOUT=int(tex.cell))
+                       CELL_LAYOUT=tex.cell_layout)
         return prep, tex, defines
 
     def _skip_flags(self, prep, tex, skip_threshold):

@@ -27,15 +27,23 @@ from ..validation import check_choice, check_real
 __all__ = ["VolumeTextures", "TEX_FORMAT", "FILTER_FORMAT", "rebase_on_upload",
            "rebased_float32", "ON_LARGE", "DownsampledWarning", "UploadPlan", "plan_upload",
            "texture_bytes", "downsample", "check_memory_budget", "check_on_large",
-           "DATA_LAYOUTS", "check_data_layout", "cell_corners"]
+           "DATA_LAYOUTS", "check_data_layout", "cell_corners", "cell_corners_8", "cell_factor",
+           "CELL_AUTO_MAX_BYTES"]
 
 #: What a renderer does with a volume over its memory budget or texture limit.
 ON_LARGE = ("error", "downsample")
 
-#: Layouts of the data texture: ``"cell"`` (four values a texel, the corners of a cell's face,
-#: so that a trilinear interpolation takes two fetches instead of eight; four times the memory),
-#: ``"voxel"`` (one value a texel), ``"auto"`` (cells where they fit the memory budget).
+#: Layouts of the data texture: ``"cell"`` (a cell's corners a texel, so that a trilinear
+#: interpolation takes one or two fetches instead of eight: all eight corners for 8-bit unsigned
+#: data, packed in an RG32UI texel, eight times the memory; the four of a cell's face for other
+#: data, four times the memory), ``"voxel"`` (one value a texel), ``"auto"`` (cells where they
+#: fit the memory budget).
 DATA_LAYOUTS = ("auto", "cell", "voxel")
+
+#: ``data_layout="auto"`` takes cells only up to this many bytes of cell texture, and only within
+#: a quarter of the memory budget: a large volume keeps its memory for itself and the other
+#: textures (a 512³ uint8 volume would take 1 GiB in cells).
+CELL_AUTO_MAX_BYTES = 256 * 2**20
 
 #: Uploads at least this large check the driver's error flag for GL_OUT_OF_MEMORY.
 _CHECKED_UPLOAD_BYTES = 256 * 2**20
@@ -145,6 +153,12 @@ def check_data_layout(value):
     return check_choice(value, "data_layout", DATA_LAYOUTS)
 
 
+def cell_factor(dtype):
+    """How many times the voxel layout's memory the cell layout takes for data of ``dtype``
+    (as uploaded): 8 for uint8 (all eight corners), else 4 (the four of a face)."""
+    return 8 if np.dtype(dtype) == np.uint8 else 4
+
+
 def cell_corners(data):
     """The cell layout of ``data`` (``(nz, ny, nx)``): an ``(nz, ny, nx, 4)`` array whose
     texel ``(k, j, i)`` holds ``v(i, j, k), v(i+1, j, k), v(i, j+1, k), v(i+1, j+1, k)``, the
@@ -167,6 +181,25 @@ def cell_corners(data):
             src = np.concatenate([src[:, 1:], src[:, -1:]], axis=1)
         out[..., c] = src
     return out
+
+
+def cell_corners_8(data):
+    """The cell layout of 8-bit unsigned ``data``: an ``(nz, ny, nx, 2)`` uint32 array whose
+    texel ``(k, j, i)`` holds the eight corners of the cell at ``(i, j, k)``, byte ``c`` of word
+    ``w`` the corner ``c`` of :func:`cell_corners` on the face ``z = k + w`` (the last face
+    repeats), so that common.glsl reads a cell in one fetch.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = cell_corners_8(np.arange(8, dtype=np.uint8).reshape(2, 2, 2))[0, 0, 0]
+    >>> [int(w >> (8 * c)) & 255 for w in t for c in range(4)]
+    [0, 1, 2, 3, 4, 5, 6, 7]
+    """
+    q0 = cell_corners(np.asarray(data, np.uint8))
+    q1 = np.concatenate([q0[1:], q0[-1:]], axis=0)
+    both = np.ascontiguousarray(np.concatenate([q0, q1], axis=-1)).astype("<u1", copy=False)
+    return both.view("<u4")
 
 
 def texture_bytes(shape, dtype, *, rebased=False):
@@ -299,8 +332,8 @@ class VolumeTextures:
     budget_source : str, optional
         Where the budget comes from, for messages.
     layout : {"auto", "cell", "voxel"}
-        The data texture's layout (:data:`DATA_LAYOUTS`); ``"auto"``: cells where four times the
-        data texture fits the budget, else voxels.
+        The data texture's layout (:data:`DATA_LAYOUTS`); ``"auto"``: cells where the cell
+        texture is at most :data:`CELL_AUTO_MAX_BYTES` and a quarter of the budget, else voxels.
 
     Attributes
     ----------
@@ -309,7 +342,10 @@ class VolumeTextures:
         ``(v − lo)·2^k`` where :func:`rebase_on_upload` says so; in the cell layout four of them
         a texel (:func:`cell_corners`).
     cell : bool
-        Whether ``data`` has the cell layout (``CELL_LAYOUT`` of ``common.glsl``).
+        Whether ``data`` has the cell layout.
+    cell_layout : int
+        ``CELL_LAYOUT`` of ``common.glsl``: 0 voxels, 1 a face's four corners a texel, 2 all
+        eight corners of a uint8 cell in an RG32UI texel.
     kind : int
         ``DATA_KIND`` of ``common.glsl`` (0 float, 1 unsigned, 2 signed integers).
     value_range : tuple of float
@@ -371,11 +407,20 @@ class VolumeTextures:
             data, self.value_range = rebased_float32(volume)
             fmt = TEX_FORMAT[np.dtype(np.float32)]
         data = np.ascontiguousarray(data)
+        factor = cell_factor(data.dtype)
+        need = factor * data.nbytes
         self.cell = self.layout == "cell" or (
-            self.layout == "auto" and (self.budget is None or 4 * data.nbytes <= self.budget))
-        if self.cell:
+            self.layout == "auto" and need <= CELL_AUTO_MAX_BYTES
+            and (self.budget is None or 4 * need <= self.budget))
+        self.cell_layout = 0
+        if self.cell and factor == 8:
+            tex = self._texture((nx, ny, nz), 2, cell_corners_8(data), "u4",
+                                f"{nx}x{ny}x{nz} {data.dtype} volume (cell layout)")
+            self.cell_layout = 2
+        elif self.cell:
             tex = self._texture((nx, ny, nz), 4, cell_corners(data), fmt[0],
                                 f"{nx}x{ny}x{nz} {data.dtype} volume (cell layout)")
+            self.cell_layout = 1
         else:
             tex = self._texture((nx, ny, nz), 1, data, fmt[0],
                                 f"{nx}x{ny}x{nz} {data.dtype} volume")
