@@ -106,12 +106,14 @@ def test_uint8_cells_take_eight_times_the_voxels(gl_context):
 
 def test_auto_keeps_large_volumes_in_voxels():
     # decided from the bytes alone: 256 MiB of cells is the most "auto" takes
-    from vdtf.gl.textures import CELL_AUTO_MAX_BYTES, cell_factor
+    from vdtf.gl.textures import CELL8_MAX_BYTES, CELL_AUTO_MAX_BYTES, cell_factor
 
-    assert CELL_AUTO_MAX_BYTES == 256 * 2**20
-    assert cell_factor(np.uint8) == 8 and cell_factor(np.float32) == 4
-    assert cell_factor(np.uint8) * 256**3 <= CELL_AUTO_MAX_BYTES        # a 256³ CT: cells
-    assert cell_factor(np.uint8) * 512**3 > CELL_AUTO_MAX_BYTES         # 512³: voxels
+    assert CELL_AUTO_MAX_BYTES == 256 * 2**20 and CELL8_MAX_BYTES == 64 * 2**20
+    # the tooth (103x94x161 uint8) packs eight corners a texel, a 256³ CT four, float data four
+    assert cell_factor(np.uint8, 103 * 94 * 161) == 8
+    assert cell_factor(np.uint8, 256**3) == 4 and cell_factor(np.float32, 4 * 8**3) == 4
+    assert 4 * 256**3 <= CELL_AUTO_MAX_BYTES        # a 256³ uint8 CT: cells
+    assert 4 * 512**3 > CELL_AUTO_MAX_BYTES         # 512³: voxels
 
 
 def test_data_layout_is_checked(gl_context):
@@ -119,3 +121,20 @@ def test_data_layout_is_checked(gl_context):
     for bad, exc in (("cells", ValueError), (None, TypeError), (4, TypeError)):
         with pytest.raises(exc, match="data_layout"):
             vdtf.Renderer(context=gl_context, data_layout=bad)
+
+
+def test_uint8_beyond_the_eight_corner_limit_takes_four_and_agrees(gl_context, monkeypatch):
+    from vdtf.gl import textures
+
+    monkeypatch.setattr(textures, "CELL8_MAX_BYTES", 0)   # as a volume over 64 MiB of cells
+    vol = next(v for n, v in _volumes() if n == "uint8")
+    cam = vdtf.Camera.orbit(35, 25, size=(20, 18))
+    out = {}
+    for layout in ("cell", "voxel"):
+        with vdtf.Renderer(context=gl_context, data_layout=layout) as r:
+            out[layout] = (r.visibility_histogram(vol, TF, cam, bins=32, slices=24,
+                                                  method="compute").values,
+                           r.render(vol, TF, cam, bins=32, slices=24))
+            assert r._textures.cell_layout == (1 if layout == "cell" else 0)
+    for a, b in zip(out["cell"], out["voxel"]):
+        np.testing.assert_array_equal(a, b)

@@ -86,9 +86,9 @@ class Renderer:
         and ``vh.info["downsampled"]`` gives the dims that were drawn.
     data_layout : {"auto", "cell", "voxel"}
         How the data texture holds the values: ``"cell"`` a cell's corners a texel, so the
-        shader's trilinear interpolation takes one fetch instead of eight for uint8 data (all
-        eight corners, eight times the memory) and two for other data (a face's four, four
-        times the memory), about twice as fast on llvmpipe; ``"voxel"`` one value a texel;
+        shader's trilinear interpolation takes one fetch instead of eight for uint8 data up to
+        64 MiB of cells (all eight corners, eight times the memory) and two otherwise (a face's
+        four, four times the memory), about twice as fast on llvmpipe; ``"voxel"`` one value a texel;
         ``"auto"`` (default) cells where they take at most a quarter of ``memory_budget`` and
         256 MiB (:data:`vdtf.gl.textures.CELL_AUTO_MAX_BYTES`). Both give bit-identical results
         (:func:`vdtf.gl.textures.cell_corners`).

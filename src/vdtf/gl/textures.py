@@ -28,16 +28,16 @@ __all__ = ["VolumeTextures", "TEX_FORMAT", "FILTER_FORMAT", "rebase_on_upload",
            "rebased_float32", "ON_LARGE", "DownsampledWarning", "UploadPlan", "plan_upload",
            "texture_bytes", "downsample", "check_memory_budget", "check_on_large",
            "DATA_LAYOUTS", "check_data_layout", "cell_corners", "cell_corners_8", "cell_factor",
-           "CELL_AUTO_MAX_BYTES"]
+           "CELL_AUTO_MAX_BYTES", "CELL8_MAX_BYTES"]
 
 #: What a renderer does with a volume over its memory budget or texture limit.
 ON_LARGE = ("error", "downsample")
 
 #: Layouts of the data texture: ``"cell"`` (a cell's corners a texel, so that a trilinear
 #: interpolation takes one or two fetches instead of eight: all eight corners for 8-bit unsigned
-#: data, packed in an RG32UI texel, eight times the memory; the four of a cell's face for other
-#: data, four times the memory), ``"voxel"`` (one value a texel), ``"auto"`` (cells where they
-#: fit the memory budget).
+#: data up to :data:`CELL8_MAX_BYTES`, packed in an RG32UI texel, eight times the memory; the
+#: four of a cell's face otherwise, four times the memory), ``"voxel"`` (one value a texel),
+#: ``"auto"`` (cells where they fit, :data:`CELL_AUTO_MAX_BYTES`).
 DATA_LAYOUTS = ("auto", "cell", "voxel")
 
 #: ``data_layout="auto"`` takes cells only up to this many bytes of cell texture, and only within
@@ -153,10 +153,20 @@ def check_data_layout(value):
     return check_choice(value, "data_layout", DATA_LAYOUTS)
 
 
-def cell_factor(dtype):
-    """How many times the voxel layout's memory the cell layout takes for data of ``dtype``
-    (as uploaded): 8 for uint8 (all eight corners), else 4 (the four of a face)."""
-    return 8 if np.dtype(dtype) == np.uint8 else 4
+#: uint8 data packs all eight corners of a cell in a texel up to this many bytes of texture, and
+#: a face's four beyond: one fetch a sample is faster while the texture is small enough for the
+#: caches, two fetches from a texture half the size beyond (llvmpipe, the foot's 256³: 55 ms
+#: against 66 ms a 256² render; the tooth's 12 MiB: 17 ms against 21 ms).
+CELL8_MAX_BYTES = 64 * 2**20
+
+
+def cell_factor(dtype, nbytes=0):
+    """How many times the voxel layout's memory the cell layout takes for ``nbytes`` of data of
+    ``dtype`` (as uploaded): 8 for uint8 up to :data:`CELL8_MAX_BYTES` of cells (all eight
+    corners), else 4 (the four of a face)."""
+    if np.dtype(dtype) == np.uint8 and 8 * int(nbytes) <= CELL8_MAX_BYTES:
+        return 8
+    return 4
 
 
 def cell_corners(data):
@@ -407,7 +417,7 @@ class VolumeTextures:
             data, self.value_range = rebased_float32(volume)
             fmt = TEX_FORMAT[np.dtype(np.float32)]
         data = np.ascontiguousarray(data)
-        factor = cell_factor(data.dtype)
+        factor = cell_factor(data.dtype, data.nbytes)
         need = factor * data.nbytes
         self.cell = self.layout == "cell" or (
             self.layout == "auto" and need <= CELL_AUTO_MAX_BYTES
