@@ -21,6 +21,9 @@
 layout(local_size_x = LOCAL_SIZE, local_size_y = LOCAL_SIZE) in;
 const uint WG_INVOCATIONS = uint(LOCAL_SIZE * LOCAL_SIZE);
 #define RUN 32
+// pieces a pre-integrated walk takes per step (llvmpipe, the foot's narrow bells at 64²: 141 ms
+// with a sub-piece's pieces all in one step, 111 ms with 4; 2 and 8 are slower than 4)
+#define PIECES_PER_STEP 4
 
 #include "common.glsl"
 
@@ -167,10 +170,14 @@ void main() {
         vec2 zr = walk_range(r);
         Walk w = walk_begin(r, zr.x, zr.y);
         bool walking = zr.y > zr.x;
-        // one sub-piece (one interpolation) per outer iteration, its pieces (one per bin it
-        // crosses) in the inner loop: the interpolation is not repeated, masked, for every piece
-        while (walking && next_subpiece(r, w, false)) {
-          for (;;) {
+        bool have = false;  // whether the current sub-piece has pieces left
+        // each step takes up to PIECES_PER_STEP pieces (one per bin a sub-piece crosses), and a
+        // new sub-piece (one interpolation) only where the last one is done: the interpolation
+        // is not repeated, masked, for every piece, and an invocation whose sub-piece crosses
+        // many bins does not hold the others of its SIMD vector for all of them at once
+        while (walking && (have || next_subpiece(r, w, false))) {
+          have = true;
+          for (int p = 0; p < PIECES_PER_STEP; ++p) {
             int b;
             float ratio;
             vec3 pos;
@@ -236,7 +243,10 @@ void main() {
                 break;
             }
 #ifdef PREINT
-            if (last) break;
+            if (last) {
+                have = false;
+                break;
+            }
           }
 #endif
         }
