@@ -15,7 +15,7 @@ Writes ``benchmarks/results/vh_error_vs_time.csv``, ``…_ratios.csv`` and a log
 
 **Both integrations** (``vh_integration.csv``, ``vh_integration.png``, and a markdown table for
 docs/benchmarks.md): on the compute path, for wide (σ = 0.05) and narrow (σ = 0.013) bells,
-``integration="sampled"`` at 0.25 … 32 samples per voxel of depth and
+``integration="sampled"`` at 0.25 … 128 samples per voxel of depth and
 ``integration="preintegrated"`` with ``substeps`` 1 … 8 (its "samples per voxel" are the
 segments per voxel of path: the voxel planes a ray crosses per voxel, ``Σ_i |f_i|·u/s_i`` for the
 view direction ``f``, times the substeps, plus the slab boundaries), each timed and measured
@@ -179,7 +179,7 @@ def main(argv=None):
     return 0
 
 
-SPV = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
+SPV = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)
 SUBSTEPS = (1, 2, 4, 8)
 WIDTHS = {"wide": 0.05, "narrow": 0.013}
 

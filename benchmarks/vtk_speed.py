@@ -12,6 +12,10 @@ For the tooth and the foot (the shared data; a missing file is skipped with a no
 * ``skip@1/255``: the same with empty-space skipping, ``skip_threshold=1e-5``;
 * ``texture@1/255``: ``filtering="texture"`` (the texture unit's filter, like VTK's), skipping on;
 * ``vh`` and ``bare``: the compute visibility histogram and the bare pass over the same samples;
+* the profile of the exact path by what it is made of: ``voxel@1/255`` is ``exact@1/255`` with
+  the data texture in the voxel layout (eight ``texelFetch`` a trilinear sample, where the
+  default cell layout takes one or two), ``nearest@1/255`` with nearest interpolation (one fetch
+  and no arithmetic: the floor of what interpolation can cost);
 
 and reports each as a ratio to ``vtk`` (``vh`` to ``bare``), with the fraction of bricks skipped.
 Writes ``benchmarks/results/vtk_speed.csv``.
@@ -83,7 +87,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     args.output.mkdir(parents=True, exist_ok=True)
     rows = []
-    with vdtf.Renderer() as rnd:
+    with vdtf.Renderer() as rnd, vdtf.Renderer(data_layout="voxel") as rnd_voxel:
         print(f"renderer: {rnd.renderer_string}")
         for name in args.datasets:
             try:
@@ -113,6 +117,12 @@ def main(argv=None):
                     "texture@1/255": timed(lambda: rnd.render(
                         vol, tf, cam, min_transmittance=VTK_MIN_TRANSMITTANCE,
                         filtering="texture", skip_threshold=SKIP, **kw), args.repeats),
+                    "voxel@1/255": timed(lambda: rnd_voxel.render(
+                        vol, tf, cam, min_transmittance=VTK_MIN_TRANSMITTANCE, **kw),
+                        args.repeats),
+                    "nearest@1/255": timed(lambda: rnd.render(
+                        vol, tf, cam, min_transmittance=VTK_MIN_TRANSMITTANCE,
+                        interpolation="nearest", **kw), args.repeats),
                     "vh": timed(lambda: rnd.visibility_histogram(vol, tf, cam, method="compute",
                                                                  **kw), args.repeats),
                     "bare": timed(lambda: rnd.transmittance(vol, tf, cam, **kw), args.repeats),
@@ -123,6 +133,8 @@ def main(argv=None):
                 for k in ("exact@1/255", "exact@1e-6", "skip@1/255", "texture@1/255"):
                     row[f"{k}/vtk"] = t[k] / vtk
                 row["vh/bare"] = t["vh"] / t["bare"]
+                row["voxel/exact"] = t["voxel@1/255"] / t["exact@1/255"]
+                row["nearest/exact"] = t["nearest@1/255"] / t["exact@1/255"]
                 rows.append(row)
     if not rows:
         print("note: no data set found; nothing timed")
@@ -143,6 +155,15 @@ def main(argv=None):
             cells.append(f"{1e3 * x[k]:.0f} ({x[k + '/vtk']:.2f}×)")
         cells += [f"{x['vh/bare']:.2f}", f"{x['skipped']:.0%}"]
         print("| " + " | ".join(cells) + " |")
+    print("\nthe exact path by part (ms, at VTK's threshold; ratios to the default exact render)")
+    head = ["data", "r", "exact (cell layout)", "voxel layout", "nearest", "vh", "bare"]
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    for x in rows:
+        print(f"| {x['dataset']} | {x['r']} | {1e3 * x['exact@1/255']:.0f} | "
+              f"{1e3 * x['voxel@1/255']:.0f} ({x['voxel/exact']:.2f}×) | "
+              f"{1e3 * x['nearest@1/255']:.0f} ({x['nearest/exact']:.2f}×) | "
+              f"{1e3 * x['vh']:.0f} | {1e3 * x['bare']:.0f} |")
     print(f"wrote {args.output / 'vtk_speed.csv'}")
     return 0
 
