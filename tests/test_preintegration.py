@@ -284,3 +284,44 @@ def test_gpu_histogram_of_many_pieces_keeps_every_piece(renderer):
     vh = renderer.visibility_histogram(vol, tf, cam, method="compute", **kw)
     alpha = renderer.render(vol, tf, cam, min_transmittance=0.0, **kw)[..., 3].sum()
     assert vh.total == pytest.approx(float(alpha), rel=1e-5)
+
+
+def test_integral_tables_hold_the_prefix_sums_in_two_floats():
+    from vdtf.gl.compute_pass import integral_tables
+
+    rng = np.random.default_rng(5)
+    eps = rng.random(64) ** 4 * 3.0          # extinctions from ~1e-8 to 3
+    col = rng.random((64, 3))
+    hi, lo = integral_tables(eps, col)
+    assert hi.dtype == np.float32 and hi.shape == (64, 4)
+    want = np.vstack([np.zeros((1, 4)), np.cumsum(np.column_stack([eps, eps[:, None] * col]),
+                                                  axis=0)[:-1]])
+    got = hi.astype(np.float64) + lo.astype(np.float64)
+    # a float pair keeps ~48 bits: a difference of neighbouring rows (one bin) keeps its digits
+    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(np.diff(got[:, 0]), eps[:-1], rtol=1e-9, atol=1e-13)
+    # an opaque bin (A = 1: eps = 3e38) has no table: such passes split piece by piece
+    eps[7] = 3e38
+    assert integral_tables(eps, col) is None
+    assert integral_tables(np.array([0.1, np.inf])) is None
+
+
+@pytest.mark.parametrize("opaque", [False, True])
+def test_gpu_transmittance_from_the_table_matches_the_split(renderer, opaque):
+    # the pre-integrated transmittance composites each sub-piece from the integral table: it
+    # is exactly what the histogram and the image (split piece by piece) leave, and matches
+    # the reference (which splits); an opaque bin takes the split path instead
+    vol = smooth_volume()
+    a = vdtf.GaussianMixture([0.4, 0.6], [0.05, 0.02], [0.3, 0.8]).opacity(96)
+    if opaque:
+        a[50] = 1.0
+    cam = vdtf.Camera.orbit(35, 25, size=(24, 24))
+    kw = dict(bins=96, slices=6, integration="preintegrated", substeps=1)
+    vh = renderer.visibility_histogram(vol, a, cam, method="compute", **kw)
+    img = renderer.render(vol, a, cam, min_transmittance=0.0, **kw)
+    assert vh.total == pytest.approx(float(img[..., 3].sum()), rel=1e-5)
+    np.testing.assert_allclose(img, R.render(vol, a, cam, min_transmittance=0.0, **kw),
+                               atol=1e-4)
+    t = renderer.transmittance(vol, a, cam, **kw)
+    np.testing.assert_allclose(t, R.transmittance(vol, a, cam, **kw), atol=1e-5)
+    np.testing.assert_allclose(1.0 - t, img[..., 3], atol=1e-5)

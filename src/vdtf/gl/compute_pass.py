@@ -20,7 +20,7 @@ from .bricks import BRICK, flags_texture
 from .common import gl_region_box, image_from_rows, set_common_uniforms
 from .geometry import view_half_extents
 
-__all__ = ["run_compute", "fixed_to_float", "fixed_shift", "SHARED_HIST_MAX_BINS",
+__all__ = ["run_compute", "integral_tables", "fixed_to_float", "fixed_shift", "SHARED_HIST_MAX_BINS",
            "SHARED_GRAD_MAX_BINS"]
 
 #: Largest ``bins`` whose histogram fits in shared memory (two words a bin).
@@ -60,6 +60,31 @@ def fixed_shift(plan, ext, *, preintegrated=False):
     if not bound > 0.0:
         return 60
     return int(min(60, max(0, math.floor(-math.log2(bound)))))
+
+
+def integral_tables(extinction, color=None):
+    """The tables of pre-integrated image passes (``PREINT_TABLE`` of ``raycast.comp``), or
+    ``None`` where they cannot hold the transfer function.
+
+    Row ``b`` holds the integrals over the bins below ``b`` of the extinction ``ε`` and (with
+    ``color``) of ``ε·C``, summed in float64 and split into a high and a low float32 part,
+    ``(hi, lo)``, each ``(N, 4)``: ``(Σε, Σε·r, Σε·g, Σε·b)``. With them a sub-piece whose value
+    runs from ``x0`` to ``x1`` (``x = v'·N``) over a length ``ℓ`` (opacity units) has the optical
+    depth ``ℓ·(I(x1) − I(x0))/(x1 − x0)``, exactly what the per-bin split sums piece by piece.
+    ``None`` for opaque bins (``ε`` is then 3e38, and the sums overflow): those passes split.
+    """
+    eps = np.asarray(extinction, dtype=np.float64)
+    if not np.all(np.isfinite(eps)) or eps.max(initial=0.0) >= 1e30:
+        return None
+    n = eps.size
+    cols = np.zeros((n, 3)) if color is None else np.asarray(color, dtype=np.float64)
+    per = np.column_stack([eps, eps[:, None] * cols])
+    total = np.vstack([np.zeros((1, 4)), np.cumsum(per, axis=0)[:-1]])
+    if not np.all(np.isfinite(total)) or np.abs(total).max(initial=0.0) >= 1e30:
+        return None
+    hi = total.astype(np.float32)
+    lo = (total - hi.astype(np.float64)).astype(np.float32)
+    return hi, lo
 
 
 def run_compute(resources, textures, prep, defines, *, histogram=False, color=None,
@@ -114,8 +139,17 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
             d["SHARED_GRAD"] = 1
     if bare:
         d["BARE"] = 1
+    table = None
+    if preint and bare and not histogram and color is None and weights is None \
+            and adjoint is None:
+        # the transmittance alone: one composite per sub-piece from the integral table, exact
+        # (images keep the per-bin split: the table's mean colour of a sub-piece leaves out how
+        # its front bins hide its back ones, 1.8 % of a pixel's colour at coarse steps)
+        table = integral_tables(prep.extinction)
     if preint:
         d["PREINT"] = 1
+        if table is not None:
+            d["PREINT_TABLE"] = 1
     if skip is not None:
         d["SKIP"] = 1
         d["BRICK"] = BRICK
@@ -145,6 +179,9 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
         img.bind_to_storage_buffer(STORAGE_BINDINGS["image"])
         resources.table("colors", np.column_stack([color, np.ones(bins)]), 4).use(
             TEXTURE_UNITS["colors"])
+    if table is not None:
+        resources.table("integral_hi", table[0], 4).use(TEXTURE_UNITS["integral_hi"])
+        resources.table("integral_lo", table[1], 4).use(TEXTURE_UNITS["integral_lo"])
     if bare:
         tb = resources.buffer("trans", 8 * w * h)
         tb.bind_to_storage_buffer(STORAGE_BINDINGS["trans"])
