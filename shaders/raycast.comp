@@ -159,12 +159,14 @@ void main() {
         // back from the end of the forward pass's last segment (its sum counts all of it)
         vec2 zr = walk_range(r);
         Walk w = walk_begin(r, fwd.y, zr.x);
-        while (fwd.y > zr.x && next_subpiece(r, w, false)) {
-          for (bool last = false; !last;) {
+        bool have = false;  // as in the forward walk: up to PIECES_PER_STEP pieces a step
+        while (fwd.y > zr.x && (have || next_subpiece(r, w, false))) {
+          have = true;
+          for (int p = 0; p < PIECES_PER_STEP && have; ++p) {
             int b;
             float ratio;
             vec3 pos;
-            last = walk_piece(r, w, b, ratio, pos);
+            have = !walk_piece(r, w, b, ratio, pos);
 #else
 #ifdef SKIP
         kr = visible_slice_range(r, kr);  // as the forward pass clipped it
