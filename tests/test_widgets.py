@@ -340,3 +340,30 @@ def test_shade_box_shades_the_image_only(editor):
     with pytest.raises(TypeError, match="shading must be True or False"):
         TransferFunctionEditor(editor.volume, tf=tf0(), renderer="reference", shading="yes",
                                **KW)
+
+
+def test_integration_menu_drives_every_pass_and_the_optimizer(editor):
+    # the menu switches the image, the VH (and a region's) and the optimizer to the
+    # pre-integrated integration: what the reference gives for the same keywords
+    assert editor.integration.value == "sampled"
+    editor.region = (4, 4, 20, 20)
+    editor.integration.value = "preintegrated"
+    kw = dict(bins=32, slices=24, integration="preintegrated")
+    ref = vdtf.reference.visibility_histogram(editor.volume, editor.tf, editor.camera, **kw)
+    np.testing.assert_allclose(editor.vh.values, ref.values, rtol=1e-9, atol=1e-12)
+    sampled = vdtf.reference.visibility_histogram(editor.volume, editor.tf, editor.camera,
+                                                  bins=32, slices=24)
+    assert np.abs(ref.values - sampled.values).sum() > 1e-3 * sampled.total   # it matters
+    np.testing.assert_allclose(np.array(editor.image), vdtf.reference.render(
+        editor.volume, editor.tf, editor.camera, **kw), atol=1e-6)
+    reg = vdtf.reference.visibility_histogram(editor.volume, editor.tf, editor.camera,
+                                              region=(4, 4, 20, 20), **kw)
+    np.testing.assert_allclose(editor.region_vh.values, reg.values, rtol=1e-9, atol=1e-12)
+    editor.maxiter.value = 1
+    res = editor.optimize()
+    assert res.history[0]["energy"] == pytest.approx(vdtf.energy.evaluate(
+        editor.volume, tf0(), editor.camera, target=tf0(), weights=editor.weights,
+        **kw).total, rel=1e-9)
+    with pytest.raises(ValueError, match="integration"):
+        TransferFunctionEditor(editor.volume, tf=tf0(), renderer="reference",
+                               integration="exact", **KW)

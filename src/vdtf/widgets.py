@@ -328,6 +328,10 @@ class TransferFunctionEditor(_Lifetime):
     shading : bool, optional
         Start with the headlight shading of ``render(..., shading=True)`` on (the "shade"
         box; about 3× the render time on llvmpipe, so off by default).
+    integration : {"sampled", "preintegrated"}, optional
+        How the image, the VH and the optimizer integrate along the rays (the
+        ``integration`` keyword of :meth:`vdtf.Renderer.render`; the "integration" menu).
+        ``"preintegrated"`` takes no rings from narrow bells at few slices.
 
     Attributes
     ----------
@@ -342,6 +346,9 @@ class TransferFunctionEditor(_Lifetime):
         The orbit controls (degrees).
     shade : ipywidgets.Checkbox
         Headlight shading of the image (the VH does not depend on it).
+    integration : ipywidgets.Dropdown
+        ``"sampled"`` (point samples on the slices, the paper's) or ``"preintegrated"``
+        (exact between voxel planes); every pass and the optimizer use it.
     betas : tuple of 3 ipywidgets.FloatSlider
         β1, β2, β3 of paper eq. 8.
     method, fit : ipywidgets.Dropdown
@@ -411,7 +418,8 @@ class TransferFunctionEditor(_Lifetime):
 
     def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=128, slices=128,
                  size=(256, 256), colormap=None, background=_plot.DEFAULT_BACKGROUND,
-                 weights=(0.5, 0.5, 1.0), region=None, shading=False):
+                 weights=(0.5, 0.5, 1.0), region=None, shading=False,
+                 integration="sampled"):
         w = _ipywidgets()
         if not isinstance(volume, Volume):
             raise TypeError(f"volume must be a vdtf.Volume, got {type(volume).__name__}")
@@ -443,6 +451,9 @@ class TransferFunctionEditor(_Lifetime):
         from .sampling import check_flag
 
         shading = check_flag(shading, "shading")
+        from .sampling import check_integration
+
+        integration = check_integration(integration)
         self._region = None
         self._region = self._check_region(region)      # before a renderer is opened
         self._renderer, self._owns_renderer, self.backend = open_renderer(renderer)
@@ -468,6 +479,10 @@ class TransferFunctionEditor(_Lifetime):
                                                       "not change)")
         self.shade.add_class("vdtf-shade")
         self.shade.observe(lambda _c: self.update(), names="value")
+        self.integration = w.Dropdown(options=["sampled", "preintegrated"], value=integration,
+                                      description="integration")
+        self.integration.add_class("vdtf-integration")
+        self.integration.observe(lambda _c: self.update(), names="value")
         W, H = self.size
         stage = "#%02x%02x%02x" % tuple(int(round(255 * c)) for c in
                                         np.clip(self.background, 0.0, 1.0))
@@ -526,7 +541,8 @@ class TransferFunctionEditor(_Lifetime):
         self.optimize_button.add_class("vdtf-optimize")
 
         self._rebuild_rows()
-        view_box = w.VBox([self.image_widget, self.azimuth, self.elevation, self.shade])
+        view_box = w.VBox([self.image_widget, self.azimuth, self.elevation,
+                           w.HBox([self.shade, self.integration])])
         vh_box = w.VBox([self.vh_widget, self.status])
         targets_box = w.VBox([w.HTML("<b>Visibility targets</b>: the share of the image each "
                                      "bell should get (now: its share in the current image)"),
@@ -885,7 +901,7 @@ class TransferFunctionEditor(_Lifetime):
             res = optimize(self.volume, self._tf, self._camera, renderer=self._renderer,
                            target=kwargs.pop("target", self._target), weights=self.weights,
                            method=method, callback=callback, options=opts,
-                           bins=self.bins, slices=self.slices, **kwargs)
+                           **self._sampling(), **kwargs)
         except (ValueError, TypeError, RuntimeError) as exc:
             self.progress.bar_style = "danger"
             self._message(f"optimize failed: {exc}", error=True)
@@ -924,7 +940,7 @@ class TransferFunctionEditor(_Lifetime):
             res = explore(self.volume, self._tf, self._camera, parameter=parameter,
                           direction=direction, renderer=self._renderer,
                           target=kwargs.pop("target", self._target), weights=self.weights,
-                          bins=self.bins, slices=self.slices, **kwargs)
+                          **self._sampling(), **kwargs)
         except (ValueError, TypeError) as exc:
             self._message(f"explore failed: {exc}", error=True)
             raise
@@ -954,7 +970,7 @@ class TransferFunctionEditor(_Lifetime):
         if self._holding or self._closed:
             return
         t0 = time.perf_counter()
-        kw = dict(bins=self.bins, slices=self.slices)
+        kw = self._sampling()
         extra = {"shading": True} if self.shade.value else {}
         img = _render(self._renderer, self.volume, self._tf, self._camera,
                       colormap=self.colormap, **kw, **extra)
@@ -1020,8 +1036,8 @@ class TransferFunctionEditor(_Lifetime):
         rest = self._rest
         if rest is None:                      # the region is the whole image
             return region_vh
-        other = _histogram(self._renderer, self.volume, self._tf, self._camera, bins=self.bins,
-                           slices=self.slices, region=rest)
+        other = _histogram(self._renderer, self.volume, self._tf, self._camera,
+                           **self._sampling(), region=rest)
         info = dict(other.info)
         info["region"] = None
         for key in ("samples", "seconds"):
@@ -1047,8 +1063,12 @@ class TransferFunctionEditor(_Lifetime):
     def _region_histogram(self):
         if self._region is None:
             return None
-        return _histogram(self._renderer, self.volume, self._tf, self._camera, bins=self.bins,
-                          slices=self.slices, region=self._region)
+        return _histogram(self._renderer, self.volume, self._tf, self._camera,
+                          **self._sampling(), region=self._region)
+
+    def _sampling(self):
+        """The sampling keywords of every pass: bins, slices and the integration."""
+        return dict(bins=self.bins, slices=self.slices, integration=self.integration.value)
 
     def _draw_vh(self):
         target = None if self._target == self._tf else self._target
