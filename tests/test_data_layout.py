@@ -44,6 +44,12 @@ def _volumes():
     yield "float32 with NaN and inf", vdtf.Volume(f32, value_range=(float(lo), float(hi)))
     yield "float64 (rebased)", vdtf.Volume(smooth.data.astype(np.float64) * 1e6 + 3e9)
     yield "uint8 constant", vdtf.Volume(np.full((6, 5, 4), 9, np.uint8), value_range=(0, 20))
+    yield "int8", vdtf.Volume((u8.astype(np.int16) - 128).astype(np.int8))
+    yield "uint32", vdtf.Volume(u8.astype(np.uint32) * 40000 + 5)
+    yield "int32", vdtf.Volume(u8.astype(np.int32) * -3000 + 11)
+    # two voxels on an axis: a single cell, whose neighbours past the edge repeat it
+    yield "uint8, 2 voxels deep", vdtf.Volume(u8[:2].copy())
+    yield "float32, 2x2x2", vdtf.Volume(smooth.data[:2, :2, :2].copy())
     del rng
 
 
