@@ -60,7 +60,6 @@ ivec3 brick_of(vec3 c) {
 bool brick_visible(ivec3 b) {
     return texelFetch(u_bricks, b, 0).r != 0u;
 }
-
 #endif
 
 // Whether pixel p (GL coordinates, row 0 at the bottom) belongs to the region being measured

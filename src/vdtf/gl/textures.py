@@ -184,12 +184,14 @@ def cell_corners(data):
     """
     out = np.empty(data.shape + (4,), dtype=data.dtype)
     for c, (dy, dx) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
-        src = data
-        if dx:
-            src = np.concatenate([src[:, :, 1:], src[:, :, -1:]], axis=2)
-        if dy:
-            src = np.concatenate([src[:, 1:], src[:, -1:]], axis=1)
-        out[..., c] = src
+        ny, nx = data.shape[1] - dy, data.shape[2] - dx      # by slices, without copies
+        out[:, :ny, :nx, c] = data[:, dy:, dx:]
+        if dx:                                               # the last column repeats
+            out[:, :ny, nx:, c] = data[:, dy:, -1:]
+        if dy:                                               # the last row repeats
+            out[:, ny:, :nx, c] = data[:, -1:, dx:]
+        if dx and dy:
+            out[:, ny:, nx:, c] = data[:, -1:, -1:]
     return out
 
 
