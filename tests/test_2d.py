@@ -433,7 +433,9 @@ def test_gpu_2d_on_a_downsampled_upload(gl_context):
 
     vol = vdtf.datasets.noise((30, 21, 25), seed=1, smoothness=2.0)
     cam = vdtf.Camera.orbit(30, 20, size=(16, 16))
-    with vdtf.Renderer(memory_budget=3000, on_large="downsample") as r:
+    # 7600 bytes: f = 3 (2520 bytes of data, f = 2 would take 8580) and the 5040 bytes of its
+    # value and gradient texture beside it
+    with vdtf.Renderer(memory_budget=7600, on_large="downsample") as r:
         with pytest.warns(DownsampledWarning):
             got = r.visibility_histogram_2d(vol, TF2, cam, bins=BINS, slices=16,
                                             method="compute")
@@ -444,3 +446,19 @@ def test_gpu_2d_on_a_downsampled_upload(gl_context):
                                        opacity_unit=float(np.min(vol.spacing)))
     assert got.gradient_range == vol.gradient_range
     assert np.abs(got.values - want.values).sum() <= 1e-3 * want.total
+
+
+def test_2d_texture_beyond_the_budget_names_it(gl_context):
+    # a float32 volume's 2D texture takes 8 bytes a voxel beside its 4: both count against
+    # the memory budget, as the shading gradient does
+    vol = vdtf.datasets.shells(16)                  # 16 KiB of data, 32 KiB of 2D texture
+    cam = vdtf.Camera.orbit(size=(8, 8))
+    with vdtf.Renderer(context=gl_context, memory_budget=48 * 2**10 - 1) as r:
+        r.render(vol, vdtf.GaussianMixture([0.5], [0.1], [0.5]), cam, bins=16, slices=8)
+        with pytest.raises(ValueError, match=r"2D transfer function needs a value and gradient "
+                                             r"texture of 32,768 bytes.*budget of 49,151 "
+                                             r"bytes.*memory_budget"):
+            r.visibility_histogram_2d(vol, TF2, cam, bins=(16, 8), slices=8, method="compute")
+    with vdtf.Renderer(context=gl_context, memory_budget=48 * 2**10) as r:   # exactly: fits
+        vh = r.visibility_histogram_2d(vol, TF2, cam, bins=(16, 8), slices=8, method="compute")
+        assert vh.total > 0 and r._textures.nbytes == 48 * 2**10

@@ -519,9 +519,18 @@ class VolumeTextures:
             self.gradmag = None
         if self.gradmag is None:
             nz, ny, nx = volume.shape
-            g = volume.normalize_gradient()
             dt = volume.data.dtype
-            self.gradmag_packed = dt in _PACKED_2D and not rebase_on_upload(volume)
+            packed = dt in _PACKED_2D and not rebase_on_upload(volume)
+            need = nx * ny * nz * (4 if packed else 8)
+            if self.budget is not None and self.nbytes + need > self.budget:
+                src = f" ({self.budget_source})" if self.budget_source else ""
+                raise ValueError(f"a 2D transfer function needs a value and gradient texture of "
+                                 f"{_mib(need)} ({4 if packed else 8} bytes a voxel); beside "
+                                 f"the {_mib(self.nbytes)} of the volume it is over the memory "
+                                 f"budget of {_mib(self.budget)}{src}. Pass "
+                                 f"Renderer(memory_budget=<bytes>) or downsample the volume")
+            g = volume.normalize_gradient()
+            self.gradmag_packed = packed
             if self.gradmag_packed:
                 vg = np.empty((nz, ny, nx, 2), dtype=np.uint16)
                 raw = volume.data.astype(np.int32)
