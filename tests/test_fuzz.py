@@ -58,6 +58,7 @@ def _vol():
 
 
 TF = vdtf.GaussianMixture([0.3, 0.7], [0.1, 0.2], [0.5, 0.8])
+TF2 = vdtf.GaussianMixture2D([[0.3, 0.2], [0.7, 0.6]], [[0.1, 0.2], [0.2, 0.1]], [0.5, 0.8])
 CAM = vdtf.Camera.orbit(30, 20, size=(5, 4))
 
 
@@ -204,6 +205,7 @@ POLICY = {
                        "cross_section": "ints"},
     "plot.composite": {"image": "array", "background": "colour"},
     "interop.to_paraview_json": {"bins": "int", "name": "str"},
+    "GaussianMixture2D": {"means": "array", "sigmas": "array", "amplitudes": "array"},
 }
 
 
@@ -225,6 +227,9 @@ def _cases():
                                      metadata=None), {}),
         "GaussianMixture": (vdtf.GaussianMixture, dict(means=[0.5], sigmas=[0.1],
                                                        amplitudes=[0.5], colormap=None), {}),
+        "GaussianMixture2D": (vdtf.GaussianMixture2D,
+                              dict(means=[[0.5, 0.5]], sigmas=[[0.1, 0.2]], amplitudes=[0.5],
+                                   colormap=None), {}),
         "PiecewiseLinear": (vdtf.PiecewiseLinear, dict(x=[0.0, 1.0], y=[0.0, 1.0]), {}),
         "Box": (vdtf.Box, dict(lo=0.2, hi=0.6, amplitude=0.5), {}),
         "Triangle": (vdtf.Triangle, dict(center=0.5, half_width=0.2, amplitude=0.5), {}),
@@ -264,6 +269,10 @@ def _cases():
             ref.visibility_histogram,
             dict(volume=vol, tf=TF, camera=CAM, bins=8, slices=4, interpolation="linear",
                  opacity_unit=None, method=None), {}),
+        "reference.visibility_histogram_2d": (
+            ref.visibility_histogram_2d,
+            dict(volume=vol, tf=TF2, camera=CAM, bins=(8, 4), slices=4, interpolation="linear",
+                 opacity_unit=None), {}),
         "reference.render": (
             ref.render, dict(volume=vol, tf=TF, camera=CAM, slices=4, colormap=None, bins=8,
                              interpolation="linear", opacity_unit=None, background=None,
@@ -417,11 +426,16 @@ def test_read_refuses_bad_paths(tmp_path):
 GL_CASES = {
     "render": ("render", dict(slices=4, colormap=None, bins=8, interpolation="linear",
                               opacity_unit=None, background=None, method="auto", shading=False,
-                              min_transmittance=0.0),
+                              min_transmittance=0.0, integration="sampled", substeps=1,
+                              skip_threshold=0.0),
                {"colormap": ("colormap", "colour", "color")}),
     "visibility_histogram": ("visibility_histogram",
                              dict(bins=8, slices=4, interpolation="linear", opacity_unit=None,
-                                  method="auto"), {}),
+                                  method="auto", integration="sampled", substeps=1,
+                                  skip_threshold=0.0), {}),
+    "visibility_histogram_2d": ("visibility_histogram_2d",
+                                dict(bins=(8, 4), slices=4, interpolation="linear",
+                                     opacity_unit=None, method="auto"), {}),
     "visibility_gradient": ("visibility_gradient",
                             dict(importance=TF, normalized=True, bins=8, slices=4,
                                  interpolation="linear", opacity_unit=None), {"normalized": ()}),
