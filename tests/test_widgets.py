@@ -217,6 +217,11 @@ def test_bad_arguments(vol):
         TransferFunctionEditor(np.zeros((4, 4, 4)))
     with pytest.raises(TypeError, match="GaussianMixture"):
         TransferFunctionEditor(vol, tf=vdtf.Box(0.1, 0.2), renderer="reference", **KW)
+    # bins and slices go through vdtf.validation, as in every other entry point
+    with pytest.raises(TypeError, match="bins"):
+        TransferFunctionEditor(vol, renderer="reference", size=(8, 8), bins=2.5, slices=8)
+    with pytest.raises(ValueError, match="slices"):
+        TransferFunctionEditor(vol, renderer="reference", size=(8, 8), bins=8, slices=0)
     with pytest.raises(ValueError, match="renderer must be"):
         open_renderer("cuda")
     with pytest.raises(TypeError, match="renderer must be"):

@@ -185,6 +185,26 @@ class _Lifetime:
     """Display and lifetime shared by the editors: ``widget`` is the top-level box, the
     renderer is released on :meth:`close` when the editor created it."""
 
+    def _setup_view(self, volume, camera, size, colormap, background, weights):
+        """The arguments both editors check alike: the volume, the camera (default
+        ``Camera.orbit(30, 20)``), the image size, colours and the β weights. Returns the
+        camera as given (or the default, before the size is applied) and the weights."""
+        if not isinstance(volume, Volume):
+            raise TypeError(f"volume must be a vdtf.Volume, got {type(volume).__name__}")
+        if camera is None:
+            camera = Camera.orbit(30, 20, size=size)
+        elif not isinstance(camera, Camera):
+            raise TypeError(f"camera must be a vdtf.Camera or None, got {type(camera).__name__}")
+        weights = tuple(float(b) for b in weights)
+        if len(weights) != 3:
+            raise ValueError(f"weights must be 3 numbers (β1, β2, β3), got {weights!r}")
+        self.volume = volume
+        self.size = tuple(int(s) for s in size)
+        self.colormap = colormap
+        self.background = check_color(background, "background")
+        self._camera = camera.with_size(self.size)
+        return camera, weights
+
     def _repr_mimebundle_(self, **kwargs):
         return self.widget._repr_mimebundle_(**kwargs)
 
@@ -420,13 +440,10 @@ class TransferFunctionEditor(_Lifetime):
                  size=(256, 256), colormap=None, background=_plot.DEFAULT_BACKGROUND,
                  weights=(0.5, 0.5, 1.0), region=None, shading=False,
                  integration="sampled"):
+        from .validation import check_bins, check_slices
+
         w = _ipywidgets()
-        if not isinstance(volume, Volume):
-            raise TypeError(f"volume must be a vdtf.Volume, got {type(volume).__name__}")
-        if camera is None:
-            camera = Camera.orbit(30, 20, size=size)
-        elif not isinstance(camera, Camera):
-            raise TypeError(f"camera must be a vdtf.Camera or None, got {type(camera).__name__}")
+        camera, weights = self._setup_view(volume, camera, size, colormap, background, weights)
         if tf is None:
             from .presets import default_tf
 
@@ -434,16 +451,8 @@ class TransferFunctionEditor(_Lifetime):
         if not isinstance(tf, GaussianMixture):
             raise TypeError(f"tf must be a vdtf.GaussianMixture (the editor has one slider row "
                             f"per Gaussian), got {type(tf).__name__}")
-        weights = tuple(float(b) for b in weights)
-        if len(weights) != 3:
-            raise ValueError(f"weights must be 3 numbers (β1, β2, β3), got {weights!r}")
-        self.volume = volume
-        self.bins = int(bins)
-        self.slices = int(slices)
-        self.size = tuple(int(s) for s in size)
-        self.colormap = colormap
-        self.background = check_color(background, "background")
-        self._camera = camera.with_size(self.size)
+        self.bins = check_bins(bins)
+        self.slices = check_slices(slices)
         self._tf = tf
         self._target = tf
         self._holding = 0     # >0 inside hold(): redraw once at the end
@@ -1162,12 +1171,7 @@ class TransferFunction2DEditor(_Lifetime):
         from .validation import check_bins_2d, check_slices
 
         w = _ipywidgets()
-        if not isinstance(volume, Volume):
-            raise TypeError(f"volume must be a vdtf.Volume, got {type(volume).__name__}")
-        if camera is None:
-            camera = Camera.orbit(30, 20, size=size)
-        elif not isinstance(camera, Camera):
-            raise TypeError(f"camera must be a vdtf.Camera or None, got {type(camera).__name__}")
+        camera, weights = self._setup_view(volume, camera, size, colormap, background, weights)
         if tf is None:
             from .presets import default_tf
 
@@ -1175,16 +1179,8 @@ class TransferFunction2DEditor(_Lifetime):
         if not isinstance(tf, GaussianMixture2D):
             raise TypeError(f"tf must be a vdtf.GaussianMixture2D (one slider row per bell), "
                             f"got {type(tf).__name__}")
-        weights = tuple(float(b) for b in weights)
-        if len(weights) != 3:
-            raise ValueError(f"weights must be 3 numbers (β1, β2, β3), got {weights!r}")
-        self.volume = volume
         self.bins = check_bins_2d(bins)
         self.slices = check_slices(slices)
-        self.size = tuple(int(s) for s in size)
-        self.colormap = colormap
-        self.background = _plot._check_background(background)
-        self._camera = camera.with_size(self.size)
         self._tf = tf
         self._target = tf
         self._syncing = 0
