@@ -270,33 +270,49 @@ def _optimize_task(loaded, camera, tf0_json, previous, meta, keywords, renderer)
                message=None, worker=_worker_name(), timings={})
     start = _start_tf(tf0_json, previous)
     row["tf0"] = start
-    if isinstance(loaded, _Failed):
-        row["error"] = loaded.message
-        return row
-    volume, load_seconds = loaded
-    row["timings"]["load"] = float(load_seconds)
 
-    def run(r, created):
+    def run(volume, r):
         from .optimization import optimize
 
-        t0 = time.perf_counter()
-        res = optimize(volume, TransferFunction.from_json(start), camera, renderer=r,
-                       **keywords)
-        return res, time.perf_counter() - t0, created
+        return optimize(volume, TransferFunction.from_json(start), camera, renderer=r,
+                        **keywords)
 
-    try:
-        res, seconds, created = _on_backend(run, renderer)
-    except Exception as exc:  # noqa: BLE001 - every failure becomes an error row
-        row["error"] = _message(exc)
+    done = _run_on_loaded(row, loaded, renderer, run)
+    if done is None:
         return row
+    res, seconds = done
     row.update(fun=float(res.fun), nit=int(res.nit), seconds=float(seconds),
                shares=_shares(getattr(res, "shares", None), res.histogram, res.tf),
                tf=res.tf.to_json(),
                status=int(res.status), message=str(res.message))
-    row["timings"].update(context=float(created), optimize=float(seconds))
+    row["timings"]["optimize"] = float(seconds)
     if res.status == 4:   # nothing visible: the camera misses the volume, or all is clear
         row["error"] = f"nothing to optimize: {res.message}"
     return row
+
+
+def _run_on_loaded(row, loaded, renderer, run):
+    """``run(volume, backend)`` on a loaded volume, timed; ``(result, seconds)``, or ``None``
+    with ``row["error"]`` set when the load or the run failed. The load and context timings
+    go into ``row["timings"]``."""
+    if isinstance(loaded, _Failed):
+        row["error"] = loaded.message
+        return None
+    volume, load_seconds = loaded
+    row["timings"]["load"] = float(load_seconds)
+
+    def timed(r, created):
+        t0 = time.perf_counter()
+        out = run(volume, r)
+        return out, time.perf_counter() - t0, created
+
+    try:
+        out, seconds, created = _on_backend(timed, renderer)
+    except Exception as exc:  # noqa: BLE001 - every failure becomes an error row
+        row["error"] = _message(exc)
+        return None
+    row["timings"]["context"] = float(created)
+    return out, seconds
 
 
 def _on_backend(run, renderer):
@@ -314,26 +330,16 @@ def _histogram_task(loaded, camera, tf_json, meta, keywords, renderer):
     row = _base_row(meta)
     row.update(seconds=None, total=None, vh=None, shares=None, tf=tf_json,
                worker=_worker_name(), timings={})
-    if isinstance(loaded, _Failed):
-        row["error"] = loaded.message
-        return row
-    volume, load_seconds = loaded
-    row["timings"]["load"] = float(load_seconds)
     tf = TransferFunction.from_json(tf_json)
-
-    def run(r, created):
-        t0 = time.perf_counter()
-        vh = visibility_histogram(r, volume, tf, camera, **keywords)
-        return vh, time.perf_counter() - t0, created
-
-    try:
-        vh, seconds, created = _on_backend(run, renderer)
-    except Exception as exc:  # noqa: BLE001 - every failure becomes an error row
-        row["error"] = _message(exc)
+    done = _run_on_loaded(row, loaded, renderer,
+                          lambda volume, r: visibility_histogram(r, volume, tf, camera,
+                                                                 **keywords))
+    if done is None:
         return row
+    vh, seconds = done
     row.update(seconds=float(seconds), total=float(vh.total),
                vh=[float(v) for v in vh.normalized()], shares=_shares(None, vh, tf))
-    row["timings"].update(context=float(created), histogram=float(seconds))
+    row["timings"]["histogram"] = float(seconds)
     if vh.total <= 0:
         row["error"] = ("nothing is visible: the camera sees none of the volume, or every "
                         "sampled value has zero opacity")
