@@ -112,6 +112,39 @@ def _finite_ends(volume, v):
     return v
 
 
+def _rays_in_box(plan, volume, pixels=None):
+    """The camera's rays (only those of ``pixels``, flat indices, if given) in voxel
+    coordinates, ``c(z) = a + g·z`` at depth ``z``, and the depth interval ``[zlo, zhi]`` of
+    each inside the box (empty where ``zhi < zlo``).
+
+    Returns
+    -------
+    ids, a, g, d, cos, zlo, zhi
+        Pixel indices, ``a`` and ``g`` ``(M, 3)``, unit directions ``(M, 3)``, the cosine to the
+        view axis ``(M,)`` and the interval ends ``(M,)``.
+    """
+    cam = plan.camera
+    o, d = cam.rays()
+    o = o.reshape(-1, 3)
+    d = d.reshape(-1, 3)
+    ids = np.arange(o.shape[0]) if pixels is None else np.asarray(pixels, dtype=np.int64)
+    if pixels is not None:  # only these rays: the others are never sampled
+        o, d = o[ids], d[ids]
+    cos = d @ cam.forward
+    spacing = np.asarray(volume.spacing, dtype=np.float64)
+    origin = np.asarray(volume.origin, dtype=np.float64)
+    nmax = np.array(volume.dims, dtype=np.float64) - 1.0
+    a = (o - origin) / spacing
+    g = d / (cos[:, None] * spacing)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0 = (0.0 - a) / g
+        t1 = (nmax - a) / g
+    inside = (a >= 0) & (a <= nmax)
+    lo = np.where(g != 0, np.minimum(t0, t1), np.where(inside, -np.inf, np.inf))
+    hi = np.where(g != 0, np.maximum(t0, t1), np.where(inside, np.inf, -np.inf))
+    return ids, a, g, d, cos, lo.max(axis=1), hi.min(axis=1)
+
+
 def samples(volume, plan, bins, interpolation="linear", *, geometry=False, pixels=None):
     """Iterate over the samples of ``plan``, slice by slice, front to back.
 
@@ -130,37 +163,17 @@ def samples(volume, plan, bins, interpolation="linear", *, geometry=False, pixel
     c, d : ndarray of float64, only with ``geometry=True``
         Their voxel coordinates ``(M, 3)`` (x, y, z) and unit ray directions ``(M, 3)``.
     """
-    cam = plan.camera
     if plan.empty:
         return
-    o, d = cam.rays()
-    o = o.reshape(-1, 3)
-    d = d.reshape(-1, 3)
-    if pixels is not None:  # only these rays: the others are never sampled
-        pixels = np.asarray(pixels, dtype=np.int64)
-        o, d = o[pixels], d[pixels]
-    cos = d @ cam.forward
-    spacing = np.asarray(volume.spacing, dtype=np.float64)
-    origin = np.asarray(volume.origin, dtype=np.float64)
+    ids, a, g, d, cos, zlo, zhi = _rays_in_box(plan, volume, pixels)
     nmax = np.array(volume.dims, dtype=np.float64) - 1.0
-    # voxel coordinates along a ray as a function of depth z: c(z) = a + g·z
-    a = (o - origin) / spacing
-    g = d / (cos[:, None] * spacing)
     ratio = plan.ds / (cos * plan.unit)
-    # conservative depth interval per pixel where the ray is inside the box (prefilter only)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t0 = (0.0 - a) / g
-        t1 = (nmax - a) / g
-    lo = np.where(g != 0, np.minimum(t0, t1), np.where((a >= 0) & (a <= nmax), -np.inf, np.inf))
-    hi = np.where(g != 0, np.maximum(t0, t1), np.where((a >= 0) & (a <= nmax), np.inf, -np.inf))
-    zlo = lo.max(axis=1)
-    zhi = hi.min(axis=1)
+    # the box interval as a conservative prefilter (the inside test below decides)
     pad = 1e-9 * (abs(plan.d0) + plan.ds * plan.slices + 1.0)
     zlo -= pad
     zhi += pad
     keep = np.flatnonzero(zhi >= zlo)
-    ids = keep if pixels is None else pixels[keep]  # the kept rays' pixel indices
-    a, g, ratio, zlo, zhi, d = a[keep], g[keep], ratio[keep], zlo[keep], zhi[keep], d[keep]
+    ids, a, g, ratio, zlo, zhi, d = (x[keep] for x in (ids, a, g, ratio, zlo, zhi, d))
     lo_v, hi_v = volume.value_range
     span = hi_v - lo_v
     for z in plan.depths:
@@ -234,30 +247,14 @@ def segments(volume, plan, bins, interpolation="linear", substeps=1, *, geometry
         As :func:`samples`: each yield holds at most one piece per ray, and the pieces of a ray
         come in front-to-back order.
     """
-    cam = plan.camera
     if plan.empty:
         return
-    o, d = cam.rays()
-    o = o.reshape(-1, 3)
-    d = d.reshape(-1, 3)
-    ids = np.arange(o.shape[0]) if pixels is None else np.asarray(pixels, dtype=np.int64)
-    o, d = o[ids], d[ids]
-    cos = d @ cam.forward
-    spacing = np.asarray(volume.spacing, dtype=np.float64)
-    origin = np.asarray(volume.origin, dtype=np.float64)
+    ids, a, g, d, cos, zlo, zhi = _rays_in_box(plan, volume, pixels)
     dims = np.array(volume.dims, dtype=np.int64)
     nmax = dims.astype(np.float64) - 1.0
-    a = (o - origin) / spacing
-    g = d / (cos[:, None] * spacing)
     per_depth = 1.0 / (cos * plan.unit)  # ray length per unit depth, in opacity units
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t0 = (0.0 - a) / g
-        t1 = (nmax - a) / g
-    inside = (a >= 0) & (a <= nmax)
-    lo = np.where(g != 0, np.minimum(t0, t1), np.where(inside, -np.inf, np.inf))
-    hi = np.where(g != 0, np.maximum(t0, t1), np.where(inside, np.inf, -np.inf))
-    zs = np.maximum(lo.max(axis=1), plan.d0)
-    ze = np.minimum(hi.min(axis=1), plan.d0 + plan.slices * plan.ds)
+    zs = np.maximum(zlo, plan.d0)
+    ze = np.minimum(zhi, plan.d0 + plan.slices * plan.ds)
     keep = np.flatnonzero(ze > zs)
     ids, a, g, d, per_depth, zs, ze = (x[keep] for x in (ids, a, g, d, per_depth, zs, ze))
     if interpolation == "nearest":
