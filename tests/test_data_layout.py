@@ -120,6 +120,13 @@ def test_auto_keeps_large_volumes_in_voxels():
     assert cell_factor(np.uint8, 256**3) == 4 and cell_factor(np.float32, 4 * 8**3) == 4
     assert 4 * 256**3 <= CELL_AUTO_MAX_BYTES        # a 256³ uint8 CT: cells
     assert 4 * 512**3 > CELL_AUTO_MAX_BYTES         # 512³: voxels
+    # the decision the upload takes, from the bytes alone
+    from vdtf.gl.textures import takes_cells
+
+    assert takes_cells("auto", np.uint8, 256**3) and not takes_cells("auto", np.uint8, 512**3)
+    assert takes_cells("auto", np.uint8, 256**3, budget=4 * 4 * 256**3)
+    assert not takes_cells("auto", np.uint8, 256**3, budget=4 * 4 * 256**3 - 1)
+    assert takes_cells("cell", np.uint8, 512**3) and not takes_cells("voxel", np.uint8, 8)
 
 
 def test_data_layout_is_checked(gl_context):

@@ -28,7 +28,7 @@ __all__ = ["VolumeTextures", "TEX_FORMAT", "FILTER_FORMAT", "rebase_on_upload",
            "rebased_float32", "ON_LARGE", "DownsampledWarning", "UploadPlan", "plan_upload",
            "texture_bytes", "downsample", "check_memory_budget", "check_on_large",
            "DATA_LAYOUTS", "check_data_layout", "cell_corners", "cell_corners_8", "cell_factor",
-           "CELL_AUTO_MAX_BYTES", "CELL8_MAX_BYTES"]
+           "CELL_AUTO_MAX_BYTES", "CELL8_MAX_BYTES", "takes_cells"]
 
 #: What a renderer does with a volume over its memory budget or texture limit.
 ON_LARGE = ("error", "downsample")
@@ -167,6 +167,28 @@ def cell_factor(dtype, nbytes=0):
     if np.dtype(dtype) == np.uint8 and 8 * int(nbytes) <= CELL8_MAX_BYTES:
         return 8
     return 4
+
+
+def takes_cells(layout, dtype, nbytes, budget=None):
+    """Whether a data texture of ``nbytes`` of ``dtype`` goes up in the cell layout: always for
+    ``layout="cell"``, never for ``"voxel"``, and for ``"auto"`` where the cells take at most
+    :data:`CELL_AUTO_MAX_BYTES` and a quarter of ``budget`` (``None``: no budget).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> takes_cells("auto", np.uint8, 256**3), takes_cells("auto", np.uint8, 512**3)
+    (True, False)
+    >>> takes_cells("auto", np.float32, 4 * 64**3, budget=2**20)
+    False
+    >>> takes_cells("cell", np.uint8, 512**3)
+    True
+    """
+    layout = check_data_layout(layout)
+    if layout != "auto":
+        return layout == "cell"
+    need = cell_factor(dtype, nbytes) * int(nbytes)
+    return need <= CELL_AUTO_MAX_BYTES and (budget is None or 4 * need <= budget)
 
 
 def cell_corners(data):
@@ -420,10 +442,7 @@ class VolumeTextures:
             fmt = TEX_FORMAT[np.dtype(np.float32)]
         data = np.ascontiguousarray(data)
         factor = cell_factor(data.dtype, data.nbytes)
-        need = factor * data.nbytes
-        self.cell = self.layout == "cell" or (
-            self.layout == "auto" and need <= CELL_AUTO_MAX_BYTES
-            and (self.budget is None or 4 * need <= self.budget))
+        self.cell = takes_cells(self.layout, data.dtype, data.nbytes, self.budget)
         self.cell_layout = 0
         if self.cell and factor == 8:
             tex = self._texture((nx, ny, nz), 2, cell_corners_8(data), "u4",
