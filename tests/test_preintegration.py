@@ -272,8 +272,8 @@ def test_cli_integration_option(tmp_path, capsys):
 
 def test_gpu_histogram_of_many_pieces_keeps_every_piece(renderer):
     # the foot's noisy uint8 values cross many bins per voxel: with 16 substeps a ray has ~1e5
-    # pieces; the histogram must hold all of the image's alpha (it lost 1 % when accumulated in
-    # shared memory on llvmpipe)
+    # pieces; the histogram, accumulated in shared memory, must hold all of the image's alpha
+    # (an earlier form of the walk lost 1 % of it there on llvmpipe)
     try:
         vol = vdtf.datasets.load_shared("foot")
     except FileNotFoundError:

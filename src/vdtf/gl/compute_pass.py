@@ -124,10 +124,7 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
     preint = getattr(prep, "integration", "sampled") == "preintegrated"
     if histogram:
         d["HISTOGRAM"] = 1
-        # pre-integrated rays of many pieces lost whole runs in the shared-memory histogram on
-        # llvmpipe (1 % of the foot's VH at 16 substeps, exact without it): they add straight
-        # into the global words
-        if bins <= SHARED_HIST_MAX_BINS and not preint:
+        if bins <= SHARED_HIST_MAX_BINS:
             d["SHARED_HIST"] = 1
     if color is not None:
         d["COLOR"] = 1
