@@ -203,6 +203,10 @@ def test_editor_in_a_browser(served):
             bar = page.locator(".vdtf-progress .progress-bar")
             assert "success" in (bar.get_attribute("class") or ""), bar.get_attribute("class")
             page.screenshot(path=ARTIFACTS / "4-optimized.png", full_page=True)
+            # the server's log of the session, read before the browser goes: closing it while
+            # the kernel still writes to its websocket makes Tornado log a WebSocketClosedError
+            # of its own, which says nothing about the editor
+            log = (ARTIFACTS / "voila.log").read_text()
         finally:
             browser.close()
 
@@ -210,7 +214,6 @@ def test_editor_in_a_browser(served):
     assert not errors, f"browser console errors: {errors}"
     assert not [u for u in blocked if "fontawesome" not in u], \
         f"the page asked for other hosts: {blocked}"
-    log = (ARTIFACTS / "voila.log").read_text()
     assert "Traceback" not in log, log[-3000:]
     for name in ("0-loaded", "1-slider", "2-region", "3-cleared", "4-optimized"):
         assert (ARTIFACTS / f"{name}.png").stat().st_size > 1000
