@@ -95,3 +95,18 @@ def test_vtk_speed_runs_at_toy_size(tmp_path, gl_context):
         with open(tmp_path / "vtk_speed.csv", newline="") as f:
             rows = list(csv.DictReader(f))
         assert rows and all(0.0 <= float(r["skipped"]) <= 1.0 for r in rows)
+
+
+def test_fetch_cost_runs_and_the_exact_layouts_agree(tmp_path, gl_context):
+    """The exact layouts interpolate the same corners with the same arithmetic, so their sums
+    must equal the voxel layout's to the last bit (the texture filter's need not)."""
+    text = _run("fetch_cost.py", "--toy", "--size", "16", "--rounds", "1", "--datasets",
+                "tooth", "--output", str(tmp_path))
+    assert "renderer:" in text
+    with open(tmp_path / "fetch_cost.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["rays"] for r in rows} == {"oblique", "along x", "along y", "along z"}
+    exact = [r for r in rows if r["variant"] in ("voxel", "cell4", "cell8", "gather")]
+    assert len(exact) == 4 + 3 * 3 and all(r["exact"] == "same" for r in exact)
+    assert all(float(r["sum"]) > 0 for r in exact)
+    assert (tmp_path / "fetch_cost.png").stat().st_size > 0
