@@ -3,8 +3,8 @@
 Shared by ``vh_error_vs_time.py`` and ``vtk_speed.py``. :func:`pyvista_time` runs this file in a
 separate process (so VTK's OpenGL context and vdtf's stay apart, and a crash in VTK cannot take
 the benchmark with it); run as a script it prints ``{"seconds": <median>}`` for the JSON
-arguments ``dataset, tf, r, slices, repeats`` and optional ``toy`` (every 8th voxel) and
-``readback`` (count the screenshot as part of each frame).
+arguments ``dataset, tf, r, slices, repeats`` and optional ``toy`` (every 8th voxel),
+``readback`` (count the screenshot as part of each frame) and ``view`` (azimuth, elevation).
 """
 
 import json
@@ -15,11 +15,13 @@ import time
 from pathlib import Path
 
 
-def pyvista_time(dataset, tf, r, slices, repeats, *, toy=False, readback=False, timeout=900):
+def pyvista_time(dataset, tf, r, slices, repeats, *, toy=False, readback=False, timeout=900,
+                 view=(30, 20)):
     """Median seconds per frame of pyvista's GPU mapper on ``dataset`` (``"tooth"`` built in,
-    else a shared data set) under ``tf`` at ``r``² pixels and the sample step of ``slices``."""
+    else a shared data set) under ``tf`` at ``r``² pixels and the sample step of ``slices``,
+    seen from ``view`` (azimuth, elevation of ``vdtf.Camera.orbit``)."""
     arg = json.dumps(dict(dataset=dataset, tf=tf.to_json(), r=r, slices=slices,
-                          repeats=repeats, toy=toy, readback=readback))
+                          repeats=repeats, toy=toy, readback=readback, view=list(view)))
     out = subprocess.run([sys.executable, str(Path(__file__).resolve()), arg],
                          capture_output=True, text=True, timeout=timeout)
     if out.returncode != 0:
@@ -39,7 +41,8 @@ def _main(args):
         vol = vdtf.Volume(np.ascontiguousarray(vol.data[::8, ::8, ::8]), spacing=vol.spacing,
                           value_range=vol.value_range)
     tf = vdtf.TransferFunction.from_json(args["tf"])
-    cam = vdtf.Camera.orbit(30, 20, size=(args["r"], args["r"])).resolve(vol)
+    az, el = args.get("view", (30, 20))
+    cam = vdtf.Camera.orbit(az, el, size=(args["r"], args["r"])).resolve(vol)
     plan = vdtf.sampling.plan_slices(vol, cam, args["slices"])
     pl = pv.Plotter(off_screen=True, window_size=(args["r"], args["r"]))
     actor = vdtf.interop.add_volume(pl, vol, tf, mapper="gpu")

@@ -2,7 +2,8 @@
 
 For the tooth and the foot (the shared data; a missing file is skipped with a note) at 256² and
 512² windows, with the same camera and sample distance (``slices`` = the window side, VTK's
-``SampleDistance`` = vdtf's slice spacing), it times:
+``SampleDistance`` = vdtf's slice spacing; ``--views`` adds other orbits than the default
+(30°, 20°), e.g. rays along one axis of the data), it times:
 
 * ``vtk``: pyvista's ``add_volume(..., mapper="gpu")``, ``render()`` plus ``screenshot()`` (the
   image back in numpy), in a separate process so that the two OpenGL contexts stay apart;
@@ -24,6 +25,7 @@ Usage::
 
     python benchmarks/vtk_speed.py                       # tooth + foot, 256 and 512
     python benchmarks/vtk_speed.py --sizes 256 --repeats 3
+    python benchmarks/vtk_speed.py --sizes 256 --views 30,20 0,0 90,0 0,90   # rays along x, y, z
 """
 
 from __future__ import annotations
@@ -65,6 +67,16 @@ def load(name, toy):
 
 
 
+def parse_view(text):
+    """``"az,el"`` → (azimuth, elevation) in degrees."""
+    try:
+        az, el = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"a view is 'azimuth,elevation' in degrees (e.g. 30,20), got {text!r}") from None
+    return az, el
+
+
 def timed(fn, repeats):
     fn()  # warm-up: compile, upload, brick grid
     times = []
@@ -81,6 +93,9 @@ def main(argv=None):
     ap.add_argument("--datasets", nargs="+", default=["tooth", "foot"])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--bins", type=int, default=256)
+    ap.add_argument("--views", nargs="+", default=[(30.0, 20.0)], type=parse_view,
+                    help="azimuth,elevation of Camera.orbit (0,0 looks along -x, 90,0 along -y, "
+                         "0,90 along -z)")
     ap.add_argument("--toy", action="store_true", help="every 8th voxel (for the tests)")
     ap.add_argument("--no-pyvista", action="store_true")
     ap.add_argument("--output", type=Path, default=OUT)
@@ -96,14 +111,14 @@ def main(argv=None):
                 print(f"note: {name} skipped, its file is not in the shared data ({exc})")
                 continue
             tf = transfer_function(name)
-            for r in args.sizes:
-                cam = vdtf.Camera.orbit(30, 20, size=(r, r))
+            for (az, el), r in ((v, r) for v in args.views for r in args.sizes):
+                cam = vdtf.Camera.orbit(az, el, size=(r, r))
                 kw = dict(bins=args.bins, slices=r)
                 vtk = float("nan")
                 if not args.no_pyvista:
                     try:
                         vtk = pyvista_time(name, tf, r, r, args.repeats, toy=args.toy,
-                                           readback=True)
+                                           readback=True, view=(az, el))
                     except Exception as exc:  # pyvista without a working GPU mapper
                         print(f"note: pyvista timing failed: {exc}")
                 t = {
@@ -129,7 +144,8 @@ def main(argv=None):
                 }
                 skipped = rnd.visibility_histogram(vol, tf, cam, method="compute",
                                                    skip_threshold=SKIP, **kw).info["skipped"]
-                row = dict(dataset=name, r=r, vtk=vtk, **t, skipped=skipped)
+                row = dict(dataset=name, view=f"{az:g},{el:g}", r=r, vtk=vtk, **t,
+                           skipped=skipped)
                 for k in ("exact@1/255", "exact@1e-6", "skip@1/255", "texture@1/255"):
                     row[f"{k}/vtk"] = t[k] / vtk
                 row["vh/bare"] = t["vh"] / t["bare"]
@@ -145,22 +161,22 @@ def main(argv=None):
         w.writerows(rows)
     print("\ntimes in ms (median), ratios to pyvista's GPU mapper with its readback; "
           f"skipping at {SKIP:g}; vh/bare is the compute VH over the bare pass")
-    head = ["data", "r", "vtk", "exact@1/255", "exact@1e-6", "skip@1/255", "texture@1/255",
-            "vh/bare", "skipped"]
+    head = ["data", "view", "r", "vtk", "exact@1/255", "exact@1e-6", "skip@1/255",
+            "texture@1/255", "vh/bare", "skipped"]
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for x in rows:
-        cells = [x["dataset"], str(x["r"]), f"{1e3 * x['vtk']:.0f}"]
+        cells = [x["dataset"], x["view"], str(x["r"]), f"{1e3 * x['vtk']:.0f}"]
         for k in ("exact@1/255", "exact@1e-6", "skip@1/255", "texture@1/255"):
             cells.append(f"{1e3 * x[k]:.0f} ({x[k + '/vtk']:.2f}×)")
         cells += [f"{x['vh/bare']:.2f}", f"{x['skipped']:.0%}"]
         print("| " + " | ".join(cells) + " |")
     print("\nthe exact path by part (ms, at VTK's threshold; ratios to the default exact render)")
-    head = ["data", "r", "exact (cell layout)", "voxel layout", "nearest", "vh", "bare"]
+    head = ["data", "view", "r", "exact (cell layout)", "voxel layout", "nearest", "vh", "bare"]
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for x in rows:
-        print(f"| {x['dataset']} | {x['r']} | {1e3 * x['exact@1/255']:.0f} | "
+        print(f"| {x['dataset']} | {x['view']} | {x['r']} | {1e3 * x['exact@1/255']:.0f} | "
               f"{1e3 * x['voxel@1/255']:.0f} ({x['voxel/exact']:.2f}×) | "
               f"{1e3 * x['nearest@1/255']:.0f} ({x['nearest/exact']:.2f}×) | "
               f"{1e3 * x['vh']:.0f} | {1e3 * x['bare']:.0f} |")

@@ -89,12 +89,20 @@ def test_integration_study_tabulates_both_integrations(tmp_path, gl_context):
 
 def test_vtk_speed_runs_at_toy_size(tmp_path, gl_context):
     text = _run("vtk_speed.py", "--toy", "--sizes", "16", "--repeats", "1", "--no-pyvista",
-                "--output", str(tmp_path))
+                "--views", "30,20", "0,90", "--output", str(tmp_path))
     assert "renderer:" in text
     if "nothing timed" not in text:  # the shared data may be absent
         with open(tmp_path / "vtk_speed.csv", newline="") as f:
             rows = list(csv.DictReader(f))
         assert rows and all(0.0 <= float(r["skipped"]) <= 1.0 for r in rows)
+        assert {r["view"] for r in rows} == {"30,20", "0,90"}
+
+
+def test_vtk_speed_refuses_a_bad_view(tmp_path):
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "vtk_speed.py"), "--views",
+                          "30", "--output", str(tmp_path)], capture_output=True, text=True,
+                         timeout=120, cwd=ROOT)
+    assert out.returncode == 2 and "azimuth,elevation" in out.stderr and "'30'" in out.stderr
 
 
 def test_fetch_cost_runs_and_the_exact_layouts_agree(tmp_path, gl_context):
