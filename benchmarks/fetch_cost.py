@@ -1,9 +1,12 @@
 """What a trilinear sample's fetches cost, by the layout of the data texture (llvmpipe or a GPU).
 
-A small compute kernel marches one orthographic, oblique ray per pixel through the volume, from
-its face z = 0 to its face z = nz − 1 and inside it all the way (no early termination, no
-classification) and sums the trilinearly interpolated values. Only
-the fetches differ between the variants; the arithmetic after them is the same:
+A small compute kernel marches one orthographic ray per pixel through the volume, inside it all
+the way (no ray is clamped at a side), with no classification and no early termination, and
+sums the trilinearly interpolated values. The rays run obliquely from the face z = 0 to the face
+z = nz − 1 (every variant), and then along each axis of the data (the cell layouts and the
+alternatives to them that take less memory): the texture's x is its contiguous axis, so rays
+along y or z fetch a new row or slice at every sample. Only the fetches differ between the
+variants; the arithmetic after them is the same:
 
 * ``none``: no fetch (the corners are made up from the cell index): the loop's own cost;
 * ``voxel``: one value a texel (R8UI), eight ``texelFetch`` (``Renderer(data_layout="voxel")``);
