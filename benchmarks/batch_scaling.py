@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 import vdtf
+from bench_tables import write_csv
 from vdtf import batch
 
 HERE = Path(__file__).resolve().parent
@@ -150,10 +151,7 @@ def main(argv=None):
         context, upload = upload_and_context(paths[0], tf0, cams[0], kw)
     with vdtf.Renderer() as r:
         renderer_string = r.renderer_string
-    with open(out / f"{args.name}.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(out / f"{args.name}.csv", rows)
     base = rows[0]
     overheads = [
         ("scheduling: empty task round trip", base["empty_task_round_trip_s"]),

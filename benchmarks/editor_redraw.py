@@ -28,7 +28,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import sys
 import time
@@ -37,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 import vdtf
+from bench_tables import write_csv
 from vdtf.backend import open_renderer
 from vdtf.widgets import TransferFunctionEditor
 
@@ -117,13 +117,6 @@ def summarize(rows):
                  meets=bool(np.median(tot) <= TARGET_MS))
         out.append(s)
     return out
-
-
-def write_csv(path, rows):
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
 
 
 def plot(summary, path, title):

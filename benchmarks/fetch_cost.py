@@ -35,7 +35,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import csv
 import statistics
 import sys
 import time
@@ -44,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 import vdtf
+from bench_tables import print_table, write_csv
 from vdtf.gl.textures import cell_corners, cell_corners_8
 
 HERE = Path(__file__).resolve().parent
@@ -240,19 +240,13 @@ def main(argv=None):
     if not rows:
         print("note: no data set found; nothing timed")
         return 0
-    with open(args.output / "fetch_cost.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(args.output / "fetch_cost.csv", rows)
     print(f"\nmedian ms of {args.rounds} rounds, {size}² rays × {steps} samples")
-    head = ["data", "rays", "variant", "bytes/voxel", "median [ms]", "best [ms]", "÷ cell4",
-            "sum against voxel"]
-    print("| " + " | ".join(head) + " |")
-    print("|" + "---|" * len(head))
-    for r in rows:
-        print(f"| {r['dataset']} | {r['rays']} | {r['variant']} | {r['bytes_per_voxel']} | "
-              f"{r['median_ms']:.1f} | {r['best_ms']:.1f} | {r['ratio_to_cell4']:.2f} | "
-              f"{r['exact'] or '—'} |")
+    print_table(["data", "rays", "variant", "bytes/voxel", "median [ms]", "best [ms]",
+                 "÷ cell4", "sum against voxel"],
+                [[r["dataset"], r["rays"], r["variant"], str(r["bytes_per_voxel"]),
+                  f"{r['median_ms']:.1f}", f"{r['best_ms']:.1f}", f"{r['ratio_to_cell4']:.2f}",
+                  r["exact"] or "—"] for r in rows])
     plot(rows, args.output / "fetch_cost.png")
     print(f"wrote {args.output / 'fetch_cost.csv'} and {args.output / 'fetch_cost.png'}")
     return 0

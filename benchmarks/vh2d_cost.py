@@ -19,13 +19,13 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import csv
 import statistics
 import sys
 import time
 from pathlib import Path
 
 import vdtf
+from bench_tables import write_csv
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "results"
@@ -93,10 +93,7 @@ def main(argv=None):
                          "renderer": r.description})
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
-    with open(out, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(out, rows)
     print(f"wrote {out}")
     return 0
 

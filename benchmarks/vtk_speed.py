@@ -31,7 +31,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import csv
 import statistics
 import sys
 import time
@@ -40,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 import vdtf
+from bench_tables import print_table, write_csv
 from pyvista_timing import pyvista_time
 
 HERE = Path(__file__).resolve().parent
@@ -155,31 +155,24 @@ def main(argv=None):
     if not rows:
         print("note: no data set found; nothing timed")
         return 0
-    with open(args.output / "vtk_speed.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(args.output / "vtk_speed.csv", rows)
     print("\ntimes in ms (median), ratios to pyvista's GPU mapper with its readback; "
           f"skipping at {SKIP:g}; vh/bare is the compute VH over the bare pass")
-    head = ["data", "view", "r", "vtk", "exact@1/255", "exact@1e-6", "skip@1/255",
-            "texture@1/255", "vh/bare", "skipped"]
-    print("| " + " | ".join(head) + " |")
-    print("|" + "---|" * len(head))
+    table = []
     for x in rows:
         cells = [x["dataset"], x["view"], str(x["r"]), f"{1e3 * x['vtk']:.0f}"]
         for k in ("exact@1/255", "exact@1e-6", "skip@1/255", "texture@1/255"):
             cells.append(f"{1e3 * x[k]:.0f} ({x[k + '/vtk']:.2f}×)")
-        cells += [f"{x['vh/bare']:.2f}", f"{x['skipped']:.0%}"]
-        print("| " + " | ".join(cells) + " |")
+        table.append(cells + [f"{x['vh/bare']:.2f}", f"{x['skipped']:.0%}"])
+    print_table(["data", "view", "r", "vtk", "exact@1/255", "exact@1e-6", "skip@1/255",
+                 "texture@1/255", "vh/bare", "skipped"], table)
     print("\nthe exact path by part (ms, at VTK's threshold; ratios to the default exact render)")
-    head = ["data", "view", "r", "exact (cell layout)", "voxel layout", "nearest", "vh", "bare"]
-    print("| " + " | ".join(head) + " |")
-    print("|" + "---|" * len(head))
-    for x in rows:
-        print(f"| {x['dataset']} | {x['view']} | {x['r']} | {1e3 * x['exact@1/255']:.0f} | "
-              f"{1e3 * x['voxel@1/255']:.0f} ({x['voxel/exact']:.2f}×) | "
-              f"{1e3 * x['nearest@1/255']:.0f} ({x['nearest/exact']:.2f}×) | "
-              f"{1e3 * x['vh']:.0f} | {1e3 * x['bare']:.0f} |")
+    print_table(["data", "view", "r", "exact (cell layout)", "voxel layout", "nearest", "vh",
+                 "bare"],
+                [[x["dataset"], x["view"], str(x["r"]), f"{1e3 * x['exact@1/255']:.0f}",
+                  f"{1e3 * x['voxel@1/255']:.0f} ({x['voxel/exact']:.2f}×)",
+                  f"{1e3 * x['nearest@1/255']:.0f} ({x['nearest/exact']:.2f}×)",
+                  f"{1e3 * x['vh']:.0f}", f"{1e3 * x['bare']:.0f}"] for x in rows])
     print(f"wrote {args.output / 'vtk_speed.csv'}")
     return 0
 
