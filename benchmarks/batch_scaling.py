@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 import vdtf
-from bench_tables import write_csv
+from bench_common import write_csv
 from vdtf import batch
 
 HERE = Path(__file__).resolve().parent

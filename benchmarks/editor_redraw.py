@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 import vdtf
-from bench_tables import write_csv
+from bench_common import write_csv
 from vdtf.backend import open_renderer
 from vdtf.widgets import TransferFunctionEditor
 

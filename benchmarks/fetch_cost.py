@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 import vdtf
-from bench_tables import print_table, write_csv
+from bench_common import available_datasets, print_table, write_csv
 from vdtf.gl.textures import cell_corners, cell_corners_8
 
 HERE = Path(__file__).resolve().parent
@@ -138,16 +138,6 @@ def make_texture(ctx, kind, data):
     return tex
 
 
-def load(name, toy):
-    vol = vdtf.datasets.tooth() if name == "tooth" else vdtf.datasets.load_shared(name)
-    data = np.ascontiguousarray(vol.data)
-    if data.dtype != np.uint8:
-        raise ValueError(f"{name}: the kernel reads uint8 data, this volume is {data.dtype}")
-    if toy:
-        data = np.ascontiguousarray(data[::8, ::8, ::8])
-    return data
-
-
 #: The rays: oblique (mostly along z) with every variant; along each axis with the exact cell
 #: layouts and the filter. The image's x (the SIMD lanes) runs along x where it can.
 DIRECTIONS = {"oblique": tuple(VARIANTS), "along x": ("cell4", "cell8", "gather", "filter"),
@@ -187,12 +177,11 @@ def main(argv=None):
         buf.bind_to_storage_buffer(0)
         progs = {k: ctx.compute_shader(HEADER + decl + BODY.replace("SAMPLE", code))
                  for k, (decl, code) in VARIANTS.items()}
-        for name in args.datasets:
-            try:
-                data = load(name, args.toy)
-            except FileNotFoundError as exc:
-                print(f"note: {name} skipped, its file is not in the shared data ({exc})")
-                continue
+        for name, vol in available_datasets(args.datasets, args.toy):
+            data = np.ascontiguousarray(vol.data)
+            if data.dtype != np.uint8:
+                raise ValueError(f"{name}: the kernel reads uint8 data, this volume is "
+                                 f"{data.dtype}")
             nz, ny, nx = data.shape
             texs = {k: make_texture(ctx, k, data) for k in VARIANTS}
             cases = [(dn, k) for dn, ks in DIRECTIONS.items() for k in ks]

@@ -30,16 +30,12 @@ def pyvista_time(dataset, tf, r, slices, repeats, *, toy=False, readback=False, 
 
 
 def _main(args):
-    import numpy as np
     import pyvista as pv
+    from bench_common import load_dataset
 
     import vdtf
 
-    vol = (vdtf.datasets.tooth() if args["dataset"] == "tooth"
-           else vdtf.datasets.load_shared(args["dataset"]))
-    if args.get("toy"):
-        vol = vdtf.Volume(np.ascontiguousarray(vol.data[::8, ::8, ::8]), spacing=vol.spacing,
-                          value_range=vol.value_range)
+    vol = load_dataset(args["dataset"], args.get("toy", False))
     tf = vdtf.TransferFunction.from_json(args["tf"])
     az, el = args.get("view", (30, 20))
     cam = vdtf.Camera.orbit(az, el, size=(args["r"], args["r"])).resolve(vol)

@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 import vdtf
-from bench_tables import write_csv
+from bench_common import write_csv
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "results"

@@ -1,7 +1,7 @@
 """Speed of ``render()`` against pyvista's GPU volume mapper, readback counted on both sides.
 
-For the tooth and the foot (the shared data; a missing file is skipped with a note) at 256² and
-512² windows, with the same camera and sample distance (``slices`` = the window side, VTK's
+For the tooth (built in) and the foot (shared data; a missing file is skipped with a note) at
+256² and 512² windows, with the same camera and sample distance (``slices`` = the window side, VTK's
 ``SampleDistance`` = vdtf's slice spacing; ``--views`` adds other orbits than the default
 (30°, 20°), e.g. rays along one axis of the data), it times:
 
@@ -31,15 +31,14 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import itertools
 import statistics
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 import vdtf
-from bench_tables import print_table, write_csv
+from bench_common import available_datasets, print_table, write_csv
 from pyvista_timing import pyvista_time
 
 HERE = Path(__file__).resolve().parent
@@ -55,16 +54,6 @@ def transfer_function(name):
     if name == "foot":  # skin / flesh / bone (paper Fig. 1a)
         return vdtf.GaussianMixture([0.18, 0.35, 0.75], [0.04, 0.05, 0.08], [0.08, 0.2, 0.9])
     return vdtf.GaussianMixture([0.33, 0.55, 0.8], [0.05, 0.05, 0.06], [0.1, 0.3, 0.9])
-
-
-def load(name, toy):
-    vol = vdtf.datasets.load_shared(name)
-    if toy:  # the tests' toy size: every 8th voxel
-        vol = vdtf.Volume(np.ascontiguousarray(vol.data[::8, ::8, ::8]), spacing=vol.spacing,
-                          value_range=vol.value_range)
-    return vol
-
-
 
 
 def parse_view(text):
@@ -104,14 +93,9 @@ def main(argv=None):
     rows = []
     with vdtf.Renderer() as rnd, vdtf.Renderer(data_layout="voxel") as rnd_voxel:
         print(f"renderer: {rnd.renderer_string}")
-        for name in args.datasets:
-            try:
-                vol = load(name, args.toy)
-            except FileNotFoundError as exc:
-                print(f"note: {name} skipped, its file is not in the shared data ({exc})")
-                continue
+        for name, vol in available_datasets(args.datasets, args.toy):
             tf = transfer_function(name)
-            for (az, el), r in ((v, r) for v in args.views for r in args.sizes):
+            for (az, el), r in itertools.product(args.views, args.sizes):
                 cam = vdtf.Camera.orbit(az, el, size=(r, r))
                 kw = dict(bins=args.bins, slices=r)
                 vtk = float("nan")
