@@ -21,9 +21,10 @@ variants; the arithmetic after them is the same:
   filtering="texture")``, and what VTK's mapper samples), one ``texture()``; its weights may
   be rounded (8 fractional bits on most hardware), so its sum differs a little.
 
-The exact variants must give the same sum as ``voxel`` (same corners, same arithmetic); the
-script says so for each. Each variant is timed in turn, round after round, so that all see the
-same machine load; the table gives medians and the ratio to ``cell4``. Writes
+The exact variants must give the same sum as ``voxel`` (same corners, same arithmetic; along
+the axes, where ``voxel`` does not run, as ``cell4``); the script says so for each. Each
+variant is timed in turn, round after round, so that all see the same machine load; the table
+gives medians and the ratio to ``cell4``. Writes
 ``benchmarks/results/fetch_cost.csv`` and ``fetch_cost.png``.
 
 Usage::
@@ -216,10 +217,11 @@ def main(argv=None):
             for direction, k in cases:
                 med = statistics.median(times[(direction, k)])
                 base = statistics.median(times[(direction, "cell4")])
-                ref = sums.get((direction, "voxel"), sums[(direction, "cell4")])
-                same = "" if k not in EXACT else (
-                    "same" if sums[(direction, k)] == ref
-                    else f"differs by {sums[(direction, k)] - ref:.3g}")
+                # the exact variants against the voxel layout where it ran, else cell4
+                ref = "voxel" if (direction, "voxel") in sums else "cell4"
+                diff = sums[(direction, k)] - sums[(direction, ref)]
+                same = ("" if k not in EXACT else "reference" if k == ref
+                        else f"same as {ref}" if diff == 0 else f"differs from {ref} by {diff:.3g}")
                 rows.append(dict(dataset=name, dims=f"{nx}x{ny}x{nz}", size=size, steps=steps,
                                  rays=direction, variant=k, bytes_per_voxel=BYTES_PER_VOXEL[k],
                                  median_ms=1e3 * med, best_ms=1e3 * min(times[(direction, k)]),
@@ -232,7 +234,7 @@ def main(argv=None):
     write_csv(args.output / "fetch_cost.csv", rows)
     print(f"\nmedian ms of {args.rounds} rounds, {size}² rays × {steps} samples")
     print_table(["data", "rays", "variant", "bytes/voxel", "median [ms]", "best [ms]",
-                 "÷ cell4", "sum against voxel"],
+                 "÷ cell4", "exact sum"],
                 [[r["dataset"], r["rays"], r["variant"], str(r["bytes_per_voxel"]),
                   f"{r['median_ms']:.1f}", f"{r['best_ms']:.1f}", f"{r['ratio_to_cell4']:.2f}",
                   r["exact"] or "—"] for r in rows])

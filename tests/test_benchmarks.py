@@ -115,6 +115,11 @@ def test_fetch_cost_runs_and_the_exact_layouts_agree(tmp_path, gl_context):
         rows = list(csv.DictReader(f))
     assert {r["rays"] for r in rows} == {"oblique", "along x", "along y", "along z"}
     exact = [r for r in rows if r["variant"] in ("voxel", "cell4", "cell8", "gather")]
-    assert len(exact) == 4 + 3 * 3 and all(r["exact"] == "same" for r in exact)
     assert all(float(r["sum"]) > 0 for r in exact)
+    refs = {r["rays"]: r["variant"] for r in exact if r["exact"] == "reference"}
+    assert refs == {"oblique": "voxel", "along x": "cell4", "along y": "cell4", "along z": "cell4"}
+    compared = [r for r in exact if r["exact"] != "reference"]
+    # oblique: cell4, cell8, gather against voxel; along each axis: cell8, gather against cell4
+    assert len(compared) == 3 + 3 * 2
+    assert all(r["exact"] == f"same as {refs[r['rays']]}" for r in compared)
     assert (tmp_path / "fetch_cost.png").stat().st_size > 0
