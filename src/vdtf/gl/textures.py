@@ -432,6 +432,11 @@ class VolumeTextures:
         self._upload(self.proxy if self.proxy is not None else volume)
         self.key = volume_key(volume)
 
+    @property
+    def cell(self):
+        """Whether ``data`` has the cell layout (``cell_layout`` 1 or 2)."""
+        return self.cell_layout != 0
+
     def _upload(self, volume):
         data = volume.data
         nz, ny, nx = data.shape
@@ -441,14 +446,13 @@ class VolumeTextures:
             data, self.value_range = rebased_float32(volume)
             fmt = TEX_FORMAT[np.dtype(np.float32)]
         data = np.ascontiguousarray(data)
-        factor = cell_factor(data.dtype, data.nbytes)
-        self.cell = takes_cells(self.layout, data.dtype, data.nbytes, self.budget)
+        cells = takes_cells(self.layout, data.dtype, data.nbytes, self.budget)
         self.cell_layout = 0
-        if self.cell and factor == 8:
+        if cells and cell_factor(data.dtype, data.nbytes) == 8:
             tex = self._texture((nx, ny, nz), 2, cell_corners_8(data), "u4",
                                 f"{nx}x{ny}x{nz} {data.dtype} volume (cell layout)")
             self.cell_layout = 2
-        elif self.cell:
+        elif cells:
             tex = self._texture((nx, ny, nz), 4, cell_corners(data), fmt[0],
                                 f"{nx}x{ny}x{nz} {data.dtype} volume (cell layout)")
             self.cell_layout = 1
