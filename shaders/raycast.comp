@@ -19,9 +19,8 @@
 //              the slice planes (WEIGHTS then stores the depth where the walk ended)
 //   PREINT_TABLE  with PREINT and BARE (the transmittance alone): a sub-piece composites as
 //              one sample whose optical depth comes from the integral table of the extinction,
-//              exactly what the per-bin split sums. (With COLOR it would give a sub-piece the
-//              extinction-weighted mean colour of its bins, the split's only to first order in
-//              its optical depth; images therefore split.)
+//              exactly what the per-bin split sums. (Images and histograms split: a table could
+//              give a sub-piece only the mean colour of its bins, docs/benchmarks.md.)
 #extension GL_NV_shader_atomic_float : enable
 layout(local_size_x = LOCAL_SIZE, local_size_y = LOCAL_SIZE) in;
 const uint WG_INVOCATIONS = uint(LOCAL_SIZE * LOCAL_SIZE);
@@ -91,24 +90,18 @@ void hist_add(int b, float c) {
 #endif
 
 #ifdef PREINT_TABLE
-// x = v' N runs through bins floor(x): the integral of the extinction from 0 to x, and (COLOR)
-// of extinction times colour, as (high, low) float pairs: I(b) = sum of the bins below b,
-// tabulated in float64 and split in two float32 (compute_pass.integral_tables), plus the
-// part of bin b below x. Differences of nearby x then keep their digits.
+// x = v' N runs through bins floor(x): the integral of the extinction from 0 to x as a (high,
+// low) float pair: I(b) = sum of the bins below b, tabulated in float64 and split in two
+// float32 (compute_pass.integral_tables), plus the part of bin b below x. Differences of
+// nearby x then keep their digits.
 layout(binding = UNIT_INTEGRAL_HI) uniform sampler2D u_integral_hi;
 layout(binding = UNIT_INTEGRAL_LO) uniform sampler2D u_integral_lo;
 
-void integral_at(float x, out vec4 hi, out vec4 lo) {
+void integral_at(float x, out float hi, out float lo) {
     int b = min(int(floor(x)), u_bins - 1);
     float f = x - float(b);
-    hi = texelFetch(u_integral_hi, ivec2(b, 0), 0);
-    lo = texelFetch(u_integral_lo, ivec2(b, 0), 0);
-    float part = f * texelFetch(u_ext, ivec2(b, 0), 0).r;
-#ifdef COLOR
-    lo += part * vec4(1.0, texelFetch(u_colors, ivec2(b, 0), 0).rgb);
-#else
-    lo.x += part;
-#endif
+    hi = texelFetch(u_integral_hi, ivec2(b, 0), 0).r;
+    lo = texelFetch(u_integral_lo, ivec2(b, 0), 0).r + f * texelFetch(u_ext, ivec2(b, 0), 0).r;
 }
 #endif
 
@@ -195,31 +188,21 @@ void main() {
         }
 #endif
 #elif defined(PREINT_TABLE)
-        // images: one composite per sub-piece (see the defines above)
+        // the transmittance alone: one composite per sub-piece (see the defines above)
         vec2 zr = walk_range(r);
         Walk w = walk_begin(r, zr.x, zr.y);
         while (zr.y > zr.x && next_subpiece(r, w, false)) {
             float e;
-#ifdef COLOR
-            vec3 col = texelFetch(u_colors, ivec2(w.bin, 0), 0).rgb;
-#endif
             if (w.level) {
                 e = optical_depth(w.bin, w.len);
             } else {
-                vec4 h0, l0, h1, l1;
+                float h0, l0, h1, l1;
                 integral_at(w.xa, h0, l0);
                 integral_at(w.xb, h1, l1);
-                vec4 d = (h1 - h0) + (l1 - l0);  // same sign as xb - xa
-                e = w.len * (d.x / (w.xb - w.xa));
-#ifdef COLOR
-                if (d.x != 0.0) col = d.yzw / d.x;
-#endif
+                float d = (h1 - h0) + (l1 - l0);  // same sign as xb - xa
+                e = w.len * (d / (w.xb - w.xa));
             }
-            float c = composite(e, tau, tau_err, T);
-            alpha += c;
-#ifdef COLOR
-            rgb += c * col;
-#endif
+            alpha += composite(e, tau, tau_err, T);
             if (T <= u_min_transmittance) break;
         }
 #else

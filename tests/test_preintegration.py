@@ -291,18 +291,16 @@ def test_integral_tables_hold_the_prefix_sums_in_two_floats():
 
     rng = np.random.default_rng(5)
     eps = rng.random(64) ** 4 * 3.0          # extinctions from ~1e-8 to 3
-    col = rng.random((64, 3))
-    hi, lo = integral_tables(eps, col)
-    assert hi.dtype == np.float32 and hi.shape == (64, 4)
-    want = np.vstack([np.zeros((1, 4)), np.cumsum(np.column_stack([eps, eps[:, None] * col]),
-                                                  axis=0)[:-1]])
+    hi, lo = integral_tables(eps)
+    assert hi.dtype == lo.dtype == np.float32 and hi.shape == lo.shape == (64,)
+    want = np.concatenate([[0.0], np.cumsum(eps)[:-1]])
     got = hi.astype(np.float64) + lo.astype(np.float64)
     # a float pair keeps ~48 bits: a difference of neighbouring rows (one bin) keeps its digits
     np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)
-    np.testing.assert_allclose(np.diff(got[:, 0]), eps[:-1], rtol=1e-9, atol=1e-13)
+    np.testing.assert_allclose(np.diff(got), eps[:-1], rtol=1e-9, atol=1e-13)
     # an opaque bin (A = 1: eps = 3e38) has no table: such passes split piece by piece
     eps[7] = 3e38
-    assert integral_tables(eps, col) is None
+    assert integral_tables(eps) is None
     assert integral_tables(np.array([0.1, np.inf])) is None
 
 

@@ -31,8 +31,8 @@ TEXTURE_UNITS = MappingProxyType({
     "input": 10,     # the reduction's input level
     "bricks": 12,    # R8UI per-brick flags of empty-space skipping (1: sample it)
     "gradmag": 14,   # value and gradient magnitude, RG16UI or RG32F (2D transfer functions)
-    "integral_hi": 13,  # (bins x 1) RGBA32F: the tables of pre-integrated images, high parts
-    "integral_lo": 15,  # (bins x 1) RGBA32F: their low parts (see compute_pass.integral_tables)
+    "integral_hi": 13,  # (bins x 1) R32F: the pre-integrated transmittance's table, high parts
+    "integral_lo": 15,  # (bins x 1) R32F: its low parts (see compute_pass.integral_tables)
 })
 
 #: Shader-storage buffer binding of each buffer (GLSL: ``BINDING_<NAME>``).

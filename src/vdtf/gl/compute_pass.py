@@ -62,24 +62,21 @@ def fixed_shift(plan, ext, *, preintegrated=False):
     return int(min(60, max(0, math.floor(-math.log2(bound)))))
 
 
-def integral_tables(extinction, color=None):
-    """The tables of pre-integrated image passes (``PREINT_TABLE`` of ``raycast.comp``), or
-    ``None`` where they cannot hold the transfer function.
+def integral_tables(extinction):
+    """The tables of the pre-integrated transmittance pass (``PREINT_TABLE`` of
+    ``raycast.comp``), or ``None`` where they cannot hold the transfer function.
 
-    Row ``b`` holds the integrals over the bins below ``b`` of the extinction ``ε`` and (with
-    ``color``) of ``ε·C``, summed in float64 and split into a high and a low float32 part,
-    ``(hi, lo)``, each ``(N, 4)``: ``(Σε, Σε·r, Σε·g, Σε·b)``. With them a sub-piece whose value
-    runs from ``x0`` to ``x1`` (``x = v'·N``) over a length ``ℓ`` (opacity units) has the optical
-    depth ``ℓ·(I(x1) − I(x0))/(x1 − x0)``, exactly what the per-bin split sums piece by piece.
-    ``None`` for opaque bins (``ε`` is then 3e38, and the sums overflow): those passes split.
+    Row ``b`` holds the integral over the bins below ``b`` of the extinction ``ε``, summed in
+    float64 and split into a high and a low float32 part, ``(hi, lo)``, each ``(N,)``. With them
+    a sub-piece whose value runs from ``x0`` to ``x1`` (``x = v'·N``) over a length ``ℓ``
+    (opacity units) has the optical depth ``ℓ·(I(x1) − I(x0))/(x1 − x0)``, exactly what the
+    per-bin split sums piece by piece. ``None`` for opaque bins (``ε`` is then 3e38, and the
+    sums overflow): those passes split.
     """
     eps = np.asarray(extinction, dtype=np.float64)
     if not np.all(np.isfinite(eps)) or eps.max(initial=0.0) >= 1e30:
         return None
-    n = eps.size
-    cols = np.zeros((n, 3)) if color is None else np.asarray(color, dtype=np.float64)
-    per = np.column_stack([eps, eps[:, None] * cols])
-    total = np.vstack([np.zeros((1, 4)), np.cumsum(per, axis=0)[:-1]])
+    total = np.concatenate([[0.0], np.cumsum(eps)[:-1]])
     if not np.all(np.isfinite(total)) or np.abs(total).max(initial=0.0) >= 1e30:
         return None
     hi = total.astype(np.float32)
@@ -177,8 +174,8 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
         resources.table("colors", np.column_stack([color, np.ones(bins)]), 4).use(
             TEXTURE_UNITS["colors"])
     if table is not None:
-        resources.table("integral_hi", table[0], 4).use(TEXTURE_UNITS["integral_hi"])
-        resources.table("integral_lo", table[1], 4).use(TEXTURE_UNITS["integral_lo"])
+        resources.table("integral_hi", table[0]).use(TEXTURE_UNITS["integral_hi"])
+        resources.table("integral_lo", table[1]).use(TEXTURE_UNITS["integral_lo"])
     if bare:
         tb = resources.buffer("trans", 8 * w * h)
         tb.bind_to_storage_buffer(STORAGE_BINDINGS["trans"])
