@@ -11,11 +11,20 @@
 //   REGION_MASK    a pixel mask (R8UI) restricts the pixels inside u_region_box further
 //   TF2D           2D transfer function: bins are b * Ng + c over value x gradient magnitude
 //   CELL_LAYOUT    0 one value a texel; 1 a cell face's four corners (fetch4); 2 all eight
-//                  corners of a uint8 cell (unpack_face)
+//                  corners of a uint8 cell (unpack_face); 3 one value a texel of a 2D array
+//                  texture, a layer a z slice (gather4: a face's four corners a fetch)
 // and, for every program, the table of vdtf/gl/bindings.py: UNIT_* (texture units),
 // BINDING_* (storage buffers), LOCAL_SIZE (compute workgroup edge), AMBIENT and DIFFUSE.
 
+#if CELL_LAYOUT == 3
 #if DATA_KIND == 1
+layout(binding = UNIT_VOLUME) uniform usampler2DArray u_volume;
+#elif DATA_KIND == 2
+layout(binding = UNIT_VOLUME) uniform isampler2DArray u_volume;
+#else
+layout(binding = UNIT_VOLUME) uniform sampler2DArray u_volume;
+#endif
+#elif DATA_KIND == 1
 layout(binding = UNIT_VOLUME) uniform usampler3D u_volume;
 #elif DATA_KIND == 2
 layout(binding = UNIT_VOLUME) uniform isampler3D u_volume;
@@ -174,7 +183,7 @@ ivec2 visible_slice_range(Ray r, ivec2 kr) {
 
 // A voxel's value relative to the low end of the range, v - lo: interpolating these instead
 // of the raw values keeps float32 precise for data far from zero (e.g. 1e5 + small changes).
-#if CELL_LAYOUT
+#if CELL_LAYOUT == 1 || CELL_LAYOUT == 2
 // CELL_LAYOUT (vdtf/gl/textures.py): texel (i, j, k) holds the four corners of the face z = k of
 // the cell at (i, j, k), v(i, j, k), v(i+1, j, k), v(i, j+1, k), v(i+1, j+1, k) (neighbours past
 // the edge repeat the edge), so a trilinear interpolation takes two fetches instead of eight.
@@ -209,6 +218,21 @@ float fetch(ivec3 i) {
 #endif
     return v - u_range.x;
 }
+#if CELL_LAYOUT == 3
+// The corners of the face z = k of the cell at (i, j, k) in fetch4's order, v(i, j, k),
+// v(i+1, j, k), v(i, j+1, k), v(i+1, j+1, k), by one textureGather of layer k. The gather
+// returns its 2x2 footprint as (i, j+1), (i+1, j+1), (i+1, j), (i, j); the point (i + 1, j + 1)
+// / (nx, ny) lies half a texel inside that footprint, so float rounding cannot move it, and the
+// layer index is exact.
+vec4 gather4(ivec3 i) {
+    vec2 uv = (vec2(i.xy) + 1.0) / vec2(u_dims.xy);
+    vec4 v = vec4(textureGather(u_volume, vec3(uv, float(i.z)), 0).wzxy);
+#if HAS_NONFINITE
+    v = mix(v, mix(vec4(u_range.x), vec4(u_range.y), greaterThan(v, vec4(0.0))), isinf(v));
+#endif
+    return v - u_range.x;
+}
+#endif
 #endif
 
 float lerp(float a, float b, float t) {
@@ -234,6 +258,8 @@ float interpolate(vec3 c) {
 #if CELL_LAYOUT == 2
     uvec2 t = texelFetch(u_volume, i0, 0).rg;
     vec4 q0 = unpack_face(t.x), q1 = unpack_face(t.y);
+#elif CELL_LAYOUT == 3
+    vec4 q0 = gather4(i0), q1 = gather4(i0 + ivec3(0, 0, 1));
 #else
     vec4 q0 = fetch4(i0), q1 = fetch4(i0 + ivec3(0, 0, 1));
 #endif

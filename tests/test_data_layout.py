@@ -1,9 +1,11 @@
-"""The data texture's two layouts (``Renderer(data_layout=...)``).
+"""The data texture's layouts (``Renderer(data_layout=...)``).
 
-The cell layout holds four values a texel, the corners of a cell's face, so that the shader's
-trilinear interpolation takes two fetches instead of eight. It interpolates the same corners with
-the same arithmetic, so every pass must give bit-identical results in both layouts: that is what
-these tests state.
+The cell layout holds a cell's corners in a texel (all eight of a uint8 cell, else the four of a
+face), so that the shader's trilinear interpolation takes one or two fetches instead of eight.
+The gather layout keeps one value a texel, in a 2-D array texture whose ``textureGather``
+returns a face's four corners. Every layout interpolates the same corners with the same
+arithmetic, so every pass must give bit-identical results in all of them: that is what these
+tests state.
 """
 
 import numpy as np
@@ -54,10 +56,10 @@ def _volumes():
 
 
 @pytest.mark.parametrize("name,vol", list(_volumes()), ids=[n for n, _ in _volumes()])
-def test_cell_and_voxel_layouts_agree_bit_for_bit(gl_context, name, vol):
+def test_cell_gather_and_voxel_layouts_agree_bit_for_bit(gl_context, name, vol):
     cam = vdtf.Camera.orbit(35, 25, size=(20, 18))
     out = {}
-    for layout in ("cell", "voxel"):
+    for layout in ("cell", "voxel", "gather"):
         with vdtf.Renderer(context=gl_context, data_layout=layout) as r:
             res = {}
             for interp in ("linear", "nearest"):
@@ -76,15 +78,19 @@ def test_cell_and_voxel_layouts_agree_bit_for_bit(gl_context, name, vol):
             out[layout] = res
             assert r._textures.cell == (layout == "cell")
             # uint8 data packs all eight corners of a cell in one texel, other data a face's four
-            expect = 0 if layout == "voxel" else (2 if vol.data.dtype == np.uint8 else 1)
+            expect = {"voxel": 0, "gather": 3,
+                      "cell": 2 if vol.data.dtype == np.uint8 else 1}[layout]
             assert r._textures.cell_layout == expect
-    for key, cell in out["cell"].items():
-        np.testing.assert_array_equal(cell, out["voxel"][key], err_msg=f"{name}: {key}")
+    for layout in ("cell", "gather"):
+        for key, value in out[layout].items():
+            np.testing.assert_array_equal(value, out["voxel"][key],
+                                          err_msg=f"{name}: {layout} {key}")
     # and the layouts measure something: the scene is not empty
     assert out["cell"]["linear", "vh"].sum() > 0
 
 
 def test_auto_takes_cells_only_where_they_take_a_quarter_of_the_budget(gl_context):
+    # below that, the gather layout: one value a texel, the voxels' memory
     vol = vdtf.datasets.shells(16)                     # 16 KiB of float32
     cam = vdtf.Camera.orbit(size=(8, 8))
     with vdtf.Renderer(context=gl_context) as r:
@@ -97,6 +103,7 @@ def test_auto_takes_cells_only_where_they_take_a_quarter_of_the_budget(gl_contex
     with vdtf.Renderer(context=gl_context, memory_budget=16 * 16 * 2**10 - 1) as r:
         r.render(vol, TF, cam, bins=16, slices=8)
         assert not r._textures.cell and r._textures.nbytes == 16 * 2**10
+        assert r._textures.cell_layout == 3
 
 
 def test_uint8_cells_take_eight_times_the_voxels(gl_context):
@@ -107,30 +114,62 @@ def test_uint8_cells_take_eight_times_the_voxels(gl_context):
         assert r._textures.cell_layout == 2 and r._textures.nbytes == 8 * 120
     with vdtf.Renderer(context=gl_context, memory_budget=4 * 8 * 120 - 1) as r:
         r.render(vol, TF, cam, bins=16, slices=8)
-        assert r._textures.cell_layout == 0 and r._textures.nbytes == 120
+        assert r._textures.cell_layout == 3 and r._textures.nbytes == 120
 
 
-def test_auto_keeps_large_volumes_in_voxels():
-    # decided from the bytes alone: 256 MiB of cells is the most "auto" takes
-    from vdtf.gl.textures import CELL8_MAX_BYTES, CELL_AUTO_MAX_BYTES, cell_factor
+def test_auto_takes_the_gather_layout_once_cells_outgrow_the_caches():
+    # decided from the bytes alone: 32 MiB of cells is the most "auto" takes
+    from vdtf.gl.textures import (CELL8_MAX_BYTES, CELL_AUTO_MAX_BYTES, cell_factor,
+                                  takes_cells, texel_layout)
 
-    assert CELL_AUTO_MAX_BYTES == 256 * 2**20 and CELL8_MAX_BYTES == 64 * 2**20
+    assert CELL_AUTO_MAX_BYTES == 32 * 2**20 and CELL8_MAX_BYTES == 64 * 2**20
     # the tooth (103x94x161 uint8) packs eight corners a texel, a 256³ CT four, float data four
     assert cell_factor(np.uint8, 103 * 94 * 161) == 8
     assert cell_factor(np.uint8, 256**3) == 4 and cell_factor(np.float32, 4 * 8**3) == 4
-    assert 4 * 256**3 <= CELL_AUTO_MAX_BYTES        # a 256³ uint8 CT: cells
-    assert 4 * 512**3 > CELL_AUTO_MAX_BYTES         # 512³: voxels
-    # the decision the upload takes, from the bytes alone
-    from vdtf.gl.textures import takes_cells
-
-    assert takes_cells("auto", np.uint8, 256**3) and not takes_cells("auto", np.uint8, 512**3)
-    assert takes_cells("auto", np.uint8, 256**3, budget=4 * 4 * 256**3)
-    assert not takes_cells("auto", np.uint8, 256**3, budget=4 * 4 * 256**3 - 1)
+    assert 8 * 103 * 94 * 161 <= CELL_AUTO_MAX_BYTES   # the tooth's 12 MiB: cells
+    assert 4 * 256**3 > CELL_AUTO_MAX_BYTES            # the foot's 64 MiB: gather
+    assert takes_cells("auto", np.uint8, 103 * 94 * 161)
+    assert not takes_cells("auto", np.uint8, 256**3)
+    assert takes_cells("auto", np.uint8, 128**3, budget=4 * 8 * 128**3)
+    assert not takes_cells("auto", np.uint8, 128**3, budget=4 * 8 * 128**3 - 1)
     assert takes_cells("cell", np.uint8, 512**3) and not takes_cells("voxel", np.uint8, 8)
+    assert not takes_cells("gather", np.uint8, 8)
+    # the texel layout each data_layout gives
+    assert texel_layout("auto", np.uint8, (161, 94, 103)) == "cell8"
+    assert texel_layout("auto", np.uint8, (256, 256, 256)) == "gather"
+    assert texel_layout("auto", np.uint16, (64, 64, 64)) == "cell4"     # 4 MiB of cells
+    assert texel_layout("auto", np.float32, (128, 128, 128)) == "cell4"   # 32 MiB of cells
+    assert texel_layout("auto", np.float32, (160, 160, 160)) == "gather"  # 62.5 MiB
+    assert texel_layout("cell", np.uint8, (256, 256, 256)) == "cell4"
+    assert texel_layout("voxel", np.uint8, (8, 8, 8)) == "voxel"
+    assert texel_layout("gather", np.uint8, (8, 8, 8)) == "gather"
+    # a layer a z slice: more slices than the driver's layers go up as voxels (same memory)
+    assert texel_layout("gather", np.uint8, (2049, 8, 8), max_layers=2048) == "voxel"
+    assert texel_layout("gather", np.uint8, (2048, 8, 8), max_layers=2048) == "gather"
+    assert texel_layout("auto", np.uint8, (4096, 128, 128), max_layers=2048) == "voxel"
+
+
+def test_gather_falls_back_to_voxels_beyond_the_layer_limit(gl_context, monkeypatch):
+    from vdtf.gl import textures
+
+    vol = next(v for n, v in _volumes() if n == "uint8")          # 14 z slices
+    real = textures.texel_layout
+
+    def limited(layout, dtype, shape, budget=None, max_layers=None):
+        return real(layout, dtype, shape, budget, max_layers=13)  # as a driver with 13 layers
+
+    cam = vdtf.Camera.orbit(35, 25, size=(20, 18))
+    with vdtf.Renderer(context=gl_context, data_layout="voxel") as r:
+        expect = r.render(vol, TF, cam, bins=32, slices=24)
+    monkeypatch.setattr(textures, "texel_layout", limited)
+    with vdtf.Renderer(context=gl_context, data_layout="gather") as r:
+        img = r.render(vol, TF, cam, bins=32, slices=24)
+        assert r._textures.cell_layout == 0 and r._textures.nbytes == vol.data.nbytes
+    np.testing.assert_array_equal(img, expect)
 
 
 def test_data_layout_is_checked(gl_context):
-    assert DATA_LAYOUTS == ("auto", "cell", "voxel")
+    assert DATA_LAYOUTS == ("auto", "cell", "voxel", "gather")
     for bad, exc in (("cells", ValueError), (None, TypeError), (4, TypeError)):
         with pytest.raises(exc, match="data_layout"):
             vdtf.Renderer(context=gl_context, data_layout=bad)

@@ -84,14 +84,18 @@ class Renderer:
         the size, the budget and these keywords; ``"downsample"`` uploads every ``f``-th voxel
         (the smallest ``f`` that fits) with a :class:`vdtf.gl.textures.DownsampledWarning`,
         and ``vh.info["downsampled"]`` gives the dims that were drawn.
-    data_layout : {"auto", "cell", "voxel"}
+    data_layout : {"auto", "cell", "voxel", "gather"}
         How the data texture holds the values: ``"cell"`` a cell's corners a texel, so the
         shader's trilinear interpolation takes one fetch instead of eight for uint8 data up to
         64 MiB of cells (all eight corners, eight times the memory) and two otherwise (a face's
-        four, four times the memory), about twice as fast on llvmpipe; ``"voxel"`` one value a texel;
-        ``"auto"`` (default) cells where they take at most a quarter of ``memory_budget`` and
-        256 MiB (:data:`vdtf.gl.textures.CELL_AUTO_MAX_BYTES`). Both give bit-identical results
-        (:func:`vdtf.gl.textures.cell_corners`).
+        four, four times the memory); ``"gather"`` one value a texel of a 2-D array texture (a
+        layer a z slice), two ``textureGather`` a sample at the voxels' memory; ``"voxel"`` one
+        value a texel of a 3-D texture, eight fetches. ``"auto"`` (default) takes cells where
+        they take at most a quarter of ``memory_budget`` and 32 MiB
+        (:data:`vdtf.gl.textures.CELL_AUTO_MAX_BYTES`: while they stay in the caches they are
+        the fastest), and ``"gather"`` beyond (a render past the caches is bound by the
+        texture's memory traffic). All give bit-identical results
+        (:func:`vdtf.gl.textures.cell_corners`, :func:`vdtf.gl.textures.texel_layout`).
 
     Attributes
     ----------

@@ -28,7 +28,8 @@ __all__ = ["VolumeTextures", "TEX_FORMAT", "FILTER_FORMAT", "rebase_on_upload",
            "rebased_float32", "ON_LARGE", "DownsampledWarning", "UploadPlan", "plan_upload",
            "texture_bytes", "downsample", "check_memory_budget", "check_on_large",
            "DATA_LAYOUTS", "check_data_layout", "cell_corners", "cell_corners_8", "cell_factor",
-           "CELL_AUTO_MAX_BYTES", "CELL8_MAX_BYTES", "takes_cells"]
+           "CELL_AUTO_MAX_BYTES", "CELL8_MAX_BYTES", "CELL_LAYOUTS", "takes_cells",
+           "texel_layout"]
 
 #: What a renderer does with a volume over its memory budget or texture limit.
 ON_LARGE = ("error", "downsample")
@@ -36,14 +37,23 @@ ON_LARGE = ("error", "downsample")
 #: Layouts of the data texture: ``"cell"`` (a cell's corners a texel, so that a trilinear
 #: interpolation takes one or two fetches instead of eight: all eight corners for 8-bit unsigned
 #: data up to :data:`CELL8_MAX_BYTES`, packed in an RG32UI texel, eight times the memory; the
-#: four of a cell's face otherwise, four times the memory), ``"voxel"`` (one value a texel),
-#: ``"auto"`` (cells where they fit, :data:`CELL_AUTO_MAX_BYTES`).
-DATA_LAYOUTS = ("auto", "cell", "voxel")
+#: four of a cell's face otherwise, four times the memory), ``"gather"`` (one value a texel in a
+#: 2-D array texture, a layer a z slice, whose ``textureGather`` returns a cell face's four
+#: corners: two fetches at the voxel layout's memory), ``"voxel"`` (one value a texel of a 3-D
+#: texture, eight fetches), ``"auto"`` (cells where they stay small,
+#: :data:`CELL_AUTO_MAX_BYTES`, else ``"gather"``).
+DATA_LAYOUTS = ("auto", "cell", "voxel", "gather")
+
+#: ``CELL_LAYOUT`` of ``common.glsl`` for each texel layout.
+CELL_LAYOUTS = {"voxel": 0, "cell4": 1, "cell8": 2, "gather": 3}
 
 #: ``data_layout="auto"`` takes cells only up to this many bytes of cell texture, and only within
-#: a quarter of the memory budget: a large volume keeps its memory for itself and the other
-#: textures (a 512³ uint8 volume would take 1 GiB in cells).
-CELL_AUTO_MAX_BYTES = 256 * 2**20
+#: a quarter of the memory budget; beyond, the ``"gather"`` layout. A render is bound by the
+#: texture's memory traffic once the cells outgrow the caches (llvmpipe, 256² renders at 256
+#: slices from four views: the tooth's 12 MiB of cells take 0.8-0.9× the time of ``"gather"``,
+#: the foot's 64 MiB 1.2-1.4×; crops of the foot with 16, 31 and 54 MiB of cells come out at
+#: 0.8-0.9×, 0.9-1.15× and 0.8-1.6×: docs/benchmarks.md).
+CELL_AUTO_MAX_BYTES = 32 * 2**20
 
 #: Uploads at least this large check the driver's error flag for GL_OUT_OF_MEMORY.
 _CHECKED_UPLOAD_BYTES = 256 * 2**20
@@ -171,13 +181,13 @@ def cell_factor(dtype, nbytes=0):
 
 def takes_cells(layout, dtype, nbytes, budget=None):
     """Whether a data texture of ``nbytes`` of ``dtype`` goes up in the cell layout: always for
-    ``layout="cell"``, never for ``"voxel"``, and for ``"auto"`` where the cells take at most
-    :data:`CELL_AUTO_MAX_BYTES` and a quarter of ``budget`` (``None``: no budget).
+    ``layout="cell"``, never for ``"voxel"`` or ``"gather"``, and for ``"auto"`` where the cells
+    take at most :data:`CELL_AUTO_MAX_BYTES` and a quarter of ``budget`` (``None``: no budget).
 
     Examples
     --------
     >>> import numpy as np
-    >>> takes_cells("auto", np.uint8, 256**3), takes_cells("auto", np.uint8, 512**3)
+    >>> takes_cells("auto", np.uint8, 128**3), takes_cells("auto", np.uint8, 256**3)
     (True, False)
     >>> takes_cells("auto", np.float32, 4 * 64**3, budget=2**20)
     False
@@ -189,6 +199,34 @@ def takes_cells(layout, dtype, nbytes, budget=None):
         return layout == "cell"
     need = cell_factor(dtype, nbytes) * int(nbytes)
     return need <= CELL_AUTO_MAX_BYTES and (budget is None or 4 * need <= budget)
+
+
+def texel_layout(layout, dtype, shape, budget=None, max_layers=None):
+    """The texel layout a data texture of ``shape`` ``(nz, ny, nx)`` and ``dtype`` goes up in
+    (a key of :data:`CELL_LAYOUTS`) for ``data_layout=layout``.
+
+    ``"cell"`` gives ``"cell8"`` or ``"cell4"`` (:func:`cell_factor`); ``"auto"`` the cells
+    where :func:`takes_cells` says so and ``"gather"`` otherwise. ``"gather"`` needs a layer a z
+    slice: with more slices than ``max_layers`` (the driver's ``GL_MAX_ARRAY_TEXTURE_LAYERS``)
+    it falls back to ``"voxel"``, the same memory.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> texel_layout("auto", np.uint8, (64, 64, 64)), texel_layout("auto", np.uint8, (256,) * 3)
+    ('cell8', 'gather')
+    >>> texel_layout("cell", np.float32, (64, 64, 64)), texel_layout("voxel", np.uint8, (8,) * 3)
+    ('cell4', 'voxel')
+    >>> texel_layout("gather", np.uint8, (4096, 64, 64), max_layers=2048)
+    'voxel'
+    """
+    layout = check_data_layout(layout)
+    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    if takes_cells(layout, dtype, nbytes, budget):
+        return "cell8" if cell_factor(dtype, nbytes) == 8 else "cell4"
+    if layout == "voxel" or (max_layers is not None and int(shape[0]) > int(max_layers)):
+        return "voxel"
+    return "gather"
 
 
 def cell_corners(data):
@@ -365,21 +403,24 @@ class VolumeTextures:
         What a volume over the budget or the limit gets (:func:`plan_upload`).
     budget_source : str, optional
         Where the budget comes from, for messages.
-    layout : {"auto", "cell", "voxel"}
-        The data texture's layout (:data:`DATA_LAYOUTS`); ``"auto"``: cells where the cell
-        texture is at most :data:`CELL_AUTO_MAX_BYTES` and a quarter of the budget, else voxels.
+    layout : {"auto", "cell", "voxel", "gather"}
+        The data texture's layout (:data:`DATA_LAYOUTS`, :func:`texel_layout`); ``"auto"``:
+        cells where the cell texture is at most :data:`CELL_AUTO_MAX_BYTES` and a quarter of
+        the budget, else ``"gather"``.
 
     Attributes
     ----------
-    data : moderngl.Texture3D
+    data : moderngl.Texture3D or moderngl.TextureArray
         The values in the data's own dtype (uint8 stays one byte a voxel), or float32
         ``(v − lo)·2^k`` where :func:`rebase_on_upload` says so; in the cell layout four of them
-        a texel (:func:`cell_corners`).
+        a texel (:func:`cell_corners`); in the ``"gather"`` layout a 2-D array texture, a layer
+        a z slice.
     cell : bool
         Whether ``data`` has the cell layout.
     cell_layout : int
-        ``CELL_LAYOUT`` of ``common.glsl``: 0 voxels, 1 a face's four corners a texel, 2 all
-        eight corners of a uint8 cell in an RG32UI texel.
+        ``CELL_LAYOUT`` of ``common.glsl`` (:data:`CELL_LAYOUTS`): 0 voxels, 1 a face's four
+        corners a texel, 2 all eight corners of a uint8 cell in an RG32UI texel, 3 voxels in a
+        2-D array texture read by ``textureGather``.
     kind : int
         ``DATA_KIND`` of ``common.glsl`` (0 float, 1 unsigned, 2 signed integers).
     value_range : tuple of float
@@ -435,7 +476,7 @@ class VolumeTextures:
     @property
     def cell(self):
         """Whether ``data`` has the cell layout (``cell_layout`` 1 or 2)."""
-        return self.cell_layout != 0
+        return self.cell_layout in (1, 2)
 
     def _upload(self, volume):
         data = volume.data
@@ -446,21 +487,23 @@ class VolumeTextures:
             data, self.value_range = rebased_float32(volume)
             fmt = TEX_FORMAT[np.dtype(np.float32)]
         data = np.ascontiguousarray(data)
-        cells = takes_cells(self.layout, data.dtype, data.nbytes, self.budget)
-        self.cell_layout = 0
-        if cells and cell_factor(data.dtype, data.nbytes) == 8:
+        texels = texel_layout(self.layout, data.dtype, data.shape, self.budget,
+                              self.ctx.info.get("GL_MAX_ARRAY_TEXTURE_LAYERS"))
+        what = f"{nx}x{ny}x{nz} {data.dtype} volume"
+        if texels == "cell8":
             tex = self._texture((nx, ny, nz), 2, cell_corners_8(data), "u4",
-                                f"{nx}x{ny}x{nz} {data.dtype} volume (cell layout)")
-            self.cell_layout = 2
-        elif cells:
+                                f"{what} (cell layout)")
+        elif texels == "cell4":
             tex = self._texture((nx, ny, nz), 4, cell_corners(data), fmt[0],
-                                f"{nx}x{ny}x{nz} {data.dtype} volume (cell layout)")
-            self.cell_layout = 1
+                                f"{what} (cell layout)")
         else:
-            tex = self._texture((nx, ny, nz), 1, data, fmt[0],
-                                f"{nx}x{ny}x{nz} {data.dtype} volume")
+            tex = self._texture((nx, ny, nz), 1, data, fmt[0], what,
+                                array=texels == "gather")
+        self.cell_layout = CELL_LAYOUTS[texels]
         tex.filter = (_NEAREST, _NEAREST)
-        tex.repeat_x = tex.repeat_y = tex.repeat_z = False
+        tex.repeat_x = tex.repeat_y = False
+        if texels != "gather":  # a 2-D array has no third wrap mode (layers are clamped)
+            tex.repeat_z = False
         self.data = tex
         self.kind = fmt[1]
         self.gradient = None
@@ -471,11 +514,13 @@ class VolumeTextures:
         self.filter_scale = (1.0, 0.0)
         self._filter_tried = False
 
-    def _texture(self, size, components, data, dtype, what):
-        """A 3-D texture of ``data`` (passed by buffer, no copy); MemoryError when the driver
-        cannot hold it (large uploads check the GL error flag for GL_OUT_OF_MEMORY)."""
+    def _texture(self, size, components, data, dtype, what, array=False):
+        """A 3-D texture of ``data`` (passed by buffer, no copy), or with ``array`` a 2-D array
+        texture of its z slices; MemoryError when the driver cannot hold it (large uploads check
+        the GL error flag for GL_OUT_OF_MEMORY)."""
         try:
-            tex = self.ctx.texture3d(size, components, data=data, dtype=dtype, alignment=1)
+            make = self.ctx.texture_array if array else self.ctx.texture3d
+            tex = make(size, components, data=data, dtype=dtype, alignment=1)
         except Exception as exc:
             raise MemoryError(f"could not upload a {what} ({_mib(data.nbytes)}) to the GPU: "
                               f"{exc}") from exc
@@ -488,8 +533,8 @@ class VolumeTextures:
     @property
     def nbytes(self):
         """Bytes of the textures held."""
-        return sum(t.width * t.height * t.depth * t.components * _TEXEL_BYTES.get(t.dtype, 4)
-                   for t in self.objects())
+        return sum(t.width * t.height * getattr(t, "depth", getattr(t, "layers", 1))
+                   * t.components * _TEXEL_BYTES.get(t.dtype, 4) for t in self.objects())
 
     def sampled(self, volume):
         """The volume the passes sample for ``volume``: the downsampled proxy, or itself."""
