@@ -10,13 +10,14 @@ variants; the arithmetic after them is the same:
 
 * ``none``: no fetch (the corners are made up from the cell index): the loop's own cost;
 * ``voxel``: one value a texel (R8UI), eight ``texelFetch`` (``Renderer(data_layout="voxel")``);
-* ``cell4``: a cell face's four corners a texel (RGBA8UI), two ``texelFetch`` (vdtf's cell
-  layout for uint8 volumes above ``vdtf.gl.textures.CELL8_MAX_BYTES`` of cells, the foot);
-* ``cell8``: all eight corners in one RG32UI texel, one ``texelFetch`` (vdtf's cell layout for
-  smaller uint8 volumes, the tooth);
+* ``cell4``: a cell face's four corners a texel (RGBA8UI), two ``texelFetch``
+  (``data_layout="cell"`` for uint8 volumes above ``vdtf.gl.textures.CELL8_MAX_BYTES`` of
+  cells);
+* ``cell8``: all eight corners in one RG32UI texel, one ``texelFetch`` (the cell layout for
+  smaller uint8 volumes; what ``"auto"`` gives the tooth);
 * ``gather``: one value a texel in a 2D array texture (R8UI, a layer per z), two
-  ``textureGather`` (the same exact corners from a quarter of ``cell4``'s memory; not a layout
-  vdtf has);
+  ``textureGather`` (the same exact corners from a quarter of ``cell4``'s memory;
+  ``data_layout="gather"``, what ``"auto"`` gives the foot);
 * ``filter``: the texture unit's trilinear filter on a normalized R8 copy (``render(...,
   filtering="texture")``, and what VTK's mapper samples), one ``texture()``; its weights may
   be rounded (8 fractional bits on most hardware), so its sum differs a little.
@@ -26,6 +27,11 @@ the axes, where ``voxel`` does not run, as ``cell4``); the script says so for ea
 variant is timed in turn, round after round, so that all see the same machine load; the table
 gives medians and the ratio to ``cell4``. Writes
 ``benchmarks/results/fetch_cost.csv`` and ``fetch_cost.png``.
+
+The kernel's rays march in lockstep, half a voxel to a voxel apart, and reuse much more of what
+they fetch than a render's rays do: it ranks the layouts by their fetches' cost while the data
+stays in the caches, not by what a render costs once it does not (``layout_speed.py`` times the
+layouts in the passes themselves).
 
 Usage::
 

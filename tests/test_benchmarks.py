@@ -123,3 +123,19 @@ def test_fetch_cost_runs_and_the_exact_layouts_agree(tmp_path, gl_context):
     assert len(compared) == 3 + 3 * 2
     assert all(r["exact"] == f"same as {refs[r['rays']]}" for r in compared)
     assert (tmp_path / "fetch_cost.png").stat().st_size > 0
+
+
+def test_layout_speed_runs_and_the_layouts_agree(tmp_path, gl_context):
+    """Every layout interpolates the same corners with the same arithmetic: the script checks
+    that each pass gives bit-identical results in all of them, and fails where one differs."""
+    text = _run("layout_speed.py", "--toy", "--sizes", "16", "--rounds", "1", "--datasets",
+                "tooth", "--crops", "--output", str(tmp_path))
+    assert "renderer:" in text
+    with open(tmp_path / "layout_speed.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["pass"] for r in rows} == {"render", "vh"} and len(rows) == 2
+    assert all(r["bit-identical"] == "yes" for r in rows)
+    # the toy tooth (13x12x21 uint8) is far below the limit: "auto" takes all eight corners
+    assert {r["auto"] for r in rows} == {"cell8"}
+    assert all(float(r[f"{k} ms"]) > 0 for r in rows for k in ("cell", "gather", "voxel"))
+    assert (tmp_path / "layout_speed.png").stat().st_size > 0
