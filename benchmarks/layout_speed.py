@@ -86,14 +86,17 @@ def plot(rows, path):
     from vdtf.gl.textures import CELL_AUTO_MAX_BYTES
 
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    for (pas, r), marker in zip(sorted({(x["pass"], x["r"]) for x in rows}), "os^vDP"):
-        pts = [x for x in rows if (x["pass"], x["r"]) == (pas, r)]
-        ax.scatter([x["cells MiB"] for x in pts], [x["gather/cell"] for x in pts],
+    for (pas, r), marker in zip(sorted({(x["pass"], int(x["r"])) for x in rows}), "os^vDP"):
+        pts = [x for x in rows if (x["pass"], int(x["r"])) == (pas, r)]
+        ax.scatter([float(x["cells MiB"]) for x in pts], [float(x["gather/cell"]) for x in pts],
                    marker=marker, label=f"{pas}, {r}²", alpha=0.75)
     ax.axhline(1.0, color="0.5", lw=0.8)
     ax.axvline(CELL_AUTO_MAX_BYTES / 2**20, color="C3", lw=0.8, ls="--",
                label='"auto" takes cells up to here')
     ax.set_xscale("log")
+    mibs = sorted({round(float(x["cells MiB"])) for x in rows})
+    ax.set_xticks(mibs, [str(m) for m in mibs])
+    ax.minorticks_off()
     ax.set_xlabel("cell texture (MiB)")
     ax.set_ylabel("gather layout's time / cells'")
     ax.set_title("Which layout is faster, by the cells' memory (below 1: gather)")

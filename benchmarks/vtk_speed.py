@@ -152,7 +152,7 @@ def main(argv=None):
     print_table(["data", "view", "r", "vtk", "exact@1/255", "exact@1e-6", "skip@1/255",
                  "texture@1/255", "vh/bare", "skipped"], table)
     print("\nthe exact path by part (ms, at VTK's threshold; ratios to the default exact render)")
-    print_table(["data", "view", "r", "exact (cell layout)", "voxel layout", "nearest", "vh",
+    print_table(["data", "view", "r", "exact (auto layout)", "voxel layout", "nearest", "vh",
                  "bare"],
                 [[x["dataset"], x["view"], str(x["r"]), f"{1e3 * x['exact@1/255']:.0f}",
                   f"{1e3 * x['voxel@1/255']:.0f} ({x['voxel/exact']:.2f}×)",
