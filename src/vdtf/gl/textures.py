@@ -49,10 +49,11 @@ CELL_LAYOUTS = {"voxel": 0, "cell4": 1, "cell8": 2, "gather": 3}
 
 #: ``data_layout="auto"`` takes cells only up to this many bytes of cell texture, and only within
 #: a quarter of the memory budget; beyond, the ``"gather"`` layout. A render is bound by the
-#: texture's memory traffic once the cells outgrow the caches (llvmpipe, 256² renders at 256
-#: slices from four views: the tooth's 12 MiB of cells take 0.8-0.9× the time of ``"gather"``,
-#: the foot's 64 MiB 1.2-1.4×; crops of the foot with 16, 31 and 54 MiB of cells come out at
-#: 0.8-0.9×, 0.9-1.15× and 0.8-1.6×: docs/benchmarks.md).
+#: texture's memory traffic once the cells outgrow the caches (llvmpipe, renders and VHs from
+#: four views, benchmarks/layout_speed.py: ``"gather"`` takes 0.8-1.4× the time of the tooth's
+#: 12 MiB of cells, 1.05-1.4× at 512², and about as much against a crop of the foot with 31 MiB;
+#: 0.64-0.99× of the foot's 64 MiB at 256² and 0.91-1.23× at 512²; a crop with 54 MiB ties on
+#: average: docs/benchmarks.md).
 CELL_AUTO_MAX_BYTES = 32 * 2**20
 
 #: Uploads at least this large check the driver's error flag for GL_OUT_OF_MEMORY.
