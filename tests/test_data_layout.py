@@ -74,6 +74,7 @@ def test_cell_gather_and_voxel_layouts_agree_bit_for_bit(gl_context, name, vol):
                 res[interp, "grad"] = r.visibility_gradient(
                     vol, TF, cam, np.linspace(0, 1, 32), **kw).grad_opacity
                 res[interp, "image"] = r.render(vol, TF, cam, **kw)
+                res[interp, "shaded"] = r.render(vol, TF, cam, shading=True, **kw)
                 res[interp, "slices"] = r.render(vol, TF, cam, method="slices", **kw)
             out[layout] = res
             assert r._textures.cell == (layout == "cell")
@@ -190,3 +191,22 @@ def test_uint8_beyond_the_eight_corner_limit_takes_four_and_agrees(gl_context, m
             assert r._textures.cell_layout == (1 if layout == "cell" else 0)
     for a, b in zip(out["cell"], out["voxel"]):
         np.testing.assert_array_equal(a, b)
+
+
+def test_2d_passes_agree_in_every_layout(gl_context):
+    # the 2D passes read the value x gradient texture, not the data texture, but they compile
+    # with the layout's sampler: every layout must give them the same histogram and image
+    from vdtf import GaussianMixture2D
+
+    tf2 = GaussianMixture2D([[0.45, 0.3], [0.7, 0.7]], [[0.12, 0.2], [0.15, 0.15]], [0.5, 0.6])
+    vol = next(v for n, v in _volumes() if n == "uint8")
+    cam = vdtf.Camera.orbit(35, 25, size=(20, 18))
+    out = {}
+    for layout in ("cell", "voxel", "gather"):
+        with vdtf.Renderer(context=gl_context, data_layout=layout) as r:
+            out[layout] = (r.visibility_histogram_2d(vol, tf2, cam, bins=(16, 8), slices=24).values,
+                           r.render_2d(vol, tf2, cam, bins=(16, 8), slices=24))
+    for layout in ("cell", "gather"):
+        for a, b in zip(out[layout], out["voxel"]):
+            np.testing.assert_array_equal(a, b, err_msg=layout)
+    assert out["voxel"][0].sum() > 0
