@@ -150,23 +150,38 @@ def test_auto_takes_the_gather_layout_once_cells_outgrow_the_caches():
     assert texel_layout("auto", np.uint8, (4096, 128, 128), max_layers=2048) == "voxel"
 
 
-def test_gather_falls_back_to_voxels_beyond_the_layer_limit(gl_context, monkeypatch):
-    from vdtf.gl import textures
-
+def test_gather_falls_back_to_voxels_beyond_the_layer_limit(gl_context):
     vol = next(v for n, v in _volumes() if n == "uint8")          # 14 z slices
-    real = textures.texel_layout
-
-    def limited(layout, dtype, shape, budget=None, max_layers=None):
-        return real(layout, dtype, shape, budget, max_layers=13)  # as a driver with 13 layers
-
     cam = vdtf.Camera.orbit(35, 25, size=(20, 18))
     with vdtf.Renderer(context=gl_context, data_layout="voxel") as r:
         expect = r.render(vol, TF, cam, bins=32, slices=24)
-    monkeypatch.setattr(textures, "texel_layout", limited)
     with vdtf.Renderer(context=gl_context, data_layout="gather") as r:
+        assert r.max_array_layers >= 256                         # GL 4.3's minimum
+        r.max_array_layers = 13                                  # as a driver with 13 layers
         img = r.render(vol, TF, cam, bins=32, slices=24)
         assert r._textures.cell_layout == 0 and r._textures.nbytes == vol.data.nbytes
+        r.max_array_layers = 14                                  # exactly enough: gather
+        r.render(vdtf.Volume(vol.data.copy()), TF, cam, bins=32, slices=24)  # a new upload
+        assert r._textures.cell_layout == 3
     np.testing.assert_array_equal(img, expect)
+
+
+def test_a_reupload_keeps_the_layout_and_the_layer_limit(gl_context):
+    # after a lost context the volume goes up again from the host copy (reupload): in the
+    # same layout, decided with the same driver limit
+    vol = next(v for n, v in _volumes() if n == "uint8")          # 14 z slices
+    cam = vdtf.Camera.orbit(35, 25, size=(20, 18))
+    for limit, expect in ((2048, 3), (13, 0)):
+        with vdtf.Renderer(context=gl_context, data_layout="gather") as r:
+            r.max_array_layers = limit
+            r.render(vol, TF, cam, bins=32, slices=24)
+            old = r._textures
+            new = old.reupload(r.ctx)
+            try:
+                assert old.cell_layout == new.cell_layout == expect
+                assert new.max_layers == limit and new.nbytes == old.nbytes == vol.data.nbytes
+            finally:
+                new.release()
 
 
 def test_data_layout_is_checked(gl_context):

@@ -153,6 +153,7 @@ class Renderer:
         limits = self.ctx.info
         self.max_3d_texture_size = int(limits.get("GL_MAX_3D_TEXTURE_SIZE", 2048))
         self.max_texture_size = int(limits.get("GL_MAX_TEXTURE_SIZE", 8192))
+        self.max_array_layers = int(limits.get("GL_MAX_ARRAY_TEXTURE_LAYERS", 256))
         self.renderer_string = f"{limits.get('GL_RENDERER', '?')} | {limits.get('GL_VERSION', '?')}"
 
     # ------------------------------------------------------------------ lifetime
@@ -313,7 +314,8 @@ class Renderer:
             budget, source = default_memory_budget(self.ctx)
         self._textures = VolumeTextures(self.ctx, volume, self.max_3d_texture_size,
                                         budget=budget, on_large=self.on_large,
-                                        budget_source=source, layout=self.data_layout)
+                                        budget_source=source, layout=self.data_layout,
+                                        max_layers=self.max_array_layers)
         self.stats["uploads"] += 1
         return self._textures
 

@@ -404,6 +404,9 @@ class VolumeTextures:
         What a volume over the budget or the limit gets (:func:`plan_upload`).
     budget_source : str, optional
         Where the budget comes from, for messages.
+    max_layers : int, optional
+        The driver's 2-D array texture limit (``GL_MAX_ARRAY_TEXTURE_LAYERS``): a deeper volume
+        cannot take the ``"gather"`` layout (:func:`texel_layout`); ``None``: no limit.
     layout : {"auto", "cell", "voxel", "gather"}
         The data texture's layout (:data:`DATA_LAYOUTS`, :func:`texel_layout`); ``"auto"``:
         cells where the cell texture is at most :data:`CELL_AUTO_MAX_BYTES` and a quarter of
@@ -449,7 +452,7 @@ class VolumeTextures:
     """
 
     def __init__(self, ctx, volume, max_size, *, budget=None, on_large="error",
-                 budget_source=None, layout="auto"):
+                 budget_source=None, layout="auto", max_layers=None):
         data = volume.data
         fmt = TEX_FORMAT.get(data.dtype)
         if fmt is None and data.dtype.kind not in "uif":
@@ -459,6 +462,7 @@ class VolumeTextures:
         self.budget = budget
         self.budget_source = budget_source
         self.layout = check_data_layout(layout)
+        self.max_layers = max_layers
         self.data = self.gradient = self.filtered = None
         self.plan = plan_upload(volume, max_size=max_size, budget=budget, on_large=on_large,
                                 budget_source=budget_source)
@@ -488,8 +492,7 @@ class VolumeTextures:
             data, self.value_range = rebased_float32(volume)
             fmt = TEX_FORMAT[np.dtype(np.float32)]
         data = np.ascontiguousarray(data)
-        texels = texel_layout(self.layout, data.dtype, data.shape, self.budget,
-                              self.ctx.info.get("GL_MAX_ARRAY_TEXTURE_LAYERS"))
+        texels = texel_layout(self.layout, data.dtype, data.shape, self.budget, self.max_layers)
         what = f"{nx}x{ny}x{nz} {data.dtype} volume"
         if texels == "cell8":
             tex = self._texture((nx, ny, nz), 2, cell_corners_8(data), "u4",
@@ -670,7 +673,7 @@ class VolumeTextures:
         new.ctx = ctx
         new.key = None
         new.budget, new.budget_source = self.budget, self.budget_source
-        new.layout = self.layout
+        new.layout, new.max_layers = self.layout, self.max_layers
         new.data = new.gradient = new.filtered = None
         new.plan, new.proxy = self.plan, self.proxy
         new._ref = weakref.ref(volume)
