@@ -421,10 +421,13 @@ class VolumeTextures:
         a z slice.
     cell : bool
         Whether ``data`` has the cell layout.
+    texels : str
+        The texel layout ``data`` went up in (a key of :data:`CELL_LAYOUTS`,
+        :func:`texel_layout`).
     cell_layout : int
-        ``CELL_LAYOUT`` of ``common.glsl`` (:data:`CELL_LAYOUTS`): 0 voxels, 1 a face's four
-        corners a texel, 2 all eight corners of a uint8 cell in an RG32UI texel, 3 voxels in a
-        2-D array texture read by ``textureGather``.
+        ``CELL_LAYOUT`` of ``common.glsl`` for ``texels`` (:data:`CELL_LAYOUTS`): 0 voxels, 1 a
+        face's four corners a texel, 2 all eight corners of a uint8 cell in an RG32UI texel, 3
+        voxels in a 2-D array texture read by ``textureGather``.
     kind : int
         ``DATA_KIND`` of ``common.glsl`` (0 float, 1 unsigned, 2 signed integers).
     value_range : tuple of float
@@ -480,8 +483,13 @@ class VolumeTextures:
 
     @property
     def cell(self):
-        """Whether ``data`` has the cell layout (``cell_layout`` 1 or 2)."""
-        return self.cell_layout in (1, 2)
+        """Whether ``data`` has the cell layout (``texels`` ``"cell4"`` or ``"cell8"``)."""
+        return self.texels in ("cell4", "cell8")
+
+    @property
+    def cell_layout(self):
+        """``CELL_LAYOUT`` of ``common.glsl`` for ``texels``."""
+        return CELL_LAYOUTS[self.texels]
 
     def _upload(self, volume):
         data = volume.data
@@ -503,7 +511,7 @@ class VolumeTextures:
         else:
             tex = self._texture((nx, ny, nz), 1, data, fmt[0], what,
                                 array=texels == "gather")
-        self.cell_layout = CELL_LAYOUTS[texels]
+        self.texels = texels
         tex.filter = (_NEAREST, _NEAREST)
         tex.repeat_x = tex.repeat_y = False
         if texels != "gather":  # a 2-D array has no third wrap mode (layers are clamped)
