@@ -28,6 +28,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import itertools
 import statistics
 import time
 from pathlib import Path
@@ -46,12 +47,11 @@ LAYOUTS = ("cell", "gather", "voxel")
 
 def volumes(names, crops, toy):
     """``(label, tf name, volume)``: the data sets, then the foot's centred crops."""
-    loaded = dict(available_datasets(names, toy))
-    for name, vol in loaded.items():
-        yield name, name, vol
-    if crops and "foot" not in loaded:
-        found = dict(available_datasets(["foot"], toy))
-        loaded.update(found)
+    wanted = list(names) + (["foot"] if crops and "foot" not in names else [])
+    loaded = dict(available_datasets(wanted, toy))
+    for name in names:
+        if name in loaded:
+            yield name, name, loaded[name]
     foot = loaded.get("foot")
     for n in crops if foot is not None else ():
         a = foot.data
@@ -62,6 +62,16 @@ def volumes(names, crops, toy):
         sub = np.ascontiguousarray(a[o[0]:o[0] + n, o[1]:o[1] + n, o[2]:o[2] + n])
         yield f"foot crop {n}", "foot", vdtf.Volume(sub, spacing=foot.spacing,
                                                       value_range=foot.value_range)
+
+
+def pass_of(name, vol, tf, cam, size, bins):
+    """``run(renderer)``: the pass ``name`` ("render" at VTK's threshold, or "vh") of one
+    scene, returning what the layouts must agree on."""
+    if name == "render":
+        return lambda rnd: rnd.render(vol, tf, cam, slices=size, bins=bins,
+                                      min_transmittance=VTK_MIN_TRANSMITTANCE)
+    return lambda rnd: rnd.visibility_histogram(vol, tf, cam, slices=size, bins=bins,
+                                                method="compute").values
 
 
 def interleaved(fns, rounds):
@@ -130,32 +140,21 @@ def main(argv=None):
             nbytes = vol.data.nbytes
             cells_mib = cell_factor(vol.data.dtype, nbytes) * nbytes / 2**20
             auto = texel_layout("auto", vol.data.dtype, vol.data.shape)
-            for (az, el) in args.views:
-                for r in args.sizes:
-                    cam = vdtf.Camera.orbit(az, el, size=(r, r))
-                    for pas in args.passes:
-                        if pas == "render":
-                            def run(rnd, cam=cam):
-                                return rnd.render(vol, tf, cam, slices=r, bins=args.bins,
-                                                  min_transmittance=VTK_MIN_TRANSMITTANCE)
-                        else:
-                            def run(rnd, cam=cam):
-                                return rnd.visibility_histogram(vol, tf, cam, slices=r,
-                                                                bins=args.bins,
-                                                                method="compute").values
-                        outs = {k: run(rnd) for k, rnd in renderers.items()}
-                        same = all(np.array_equal(outs["voxel"], o) for o in outs.values())
-                        t = interleaved({k: (lambda rnd=rnd: run(rnd))
-                                         for k, rnd in renderers.items()}, args.rounds)
-                        row = {"dataset": label, "cells MiB": round(cells_mib, 1),
-                               "auto": auto, "view": f"{az:g},{el:g}", "r": r, "pass": pas}
-                        row.update({f"{k} ms": t[k] * 1e3 for k in LAYOUTS})
-                        row["gather/cell"] = t["gather"] / t["cell"]
-                        row["voxel/cell"] = t["voxel"] / t["cell"]
-                        row["bit-identical"] = "yes" if same else "NO"
-                        rows.append(row)
-                        print(f"{label} {row['view']} {r} {pas}: " + "  ".join(
-                            f"{k} {t[k] * 1e3:.1f} ms" for k in LAYOUTS), flush=True)
+            for (az, el), r, pas in itertools.product(args.views, args.sizes, args.passes):
+                run = pass_of(pas, vol, tf, vdtf.Camera.orbit(az, el, size=(r, r)), r, args.bins)
+                outs = {k: run(rnd) for k, rnd in renderers.items()}
+                same = all(np.array_equal(outs["voxel"], o) for o in outs.values())
+                t = interleaved({k: (lambda rnd=rnd: run(rnd)) for k, rnd in renderers.items()},
+                                args.rounds)
+                row = {"dataset": label, "cells MiB": round(cells_mib, 1),
+                       "auto": auto, "view": f"{az:g},{el:g}", "r": r, "pass": pas}
+                row.update({f"{k} ms": t[k] * 1e3 for k in LAYOUTS})
+                row["gather/cell"] = t["gather"] / t["cell"]
+                row["voxel/cell"] = t["voxel"] / t["cell"]
+                row["bit-identical"] = "yes" if same else "NO"
+                rows.append(row)
+                print(f"{label} {row['view']} {r} {pas}: " + "  ".join(
+                    f"{k} {t[k] * 1e3:.1f} ms" for k in LAYOUTS), flush=True)
     finally:
         for rnd in renderers.values():
             rnd.release()
