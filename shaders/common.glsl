@@ -365,6 +365,19 @@ float optical_depth(int b, float ratio) {
     return texelFetch(u_ext, ivec2(b, 0), 0).r * ratio;
 }
 
+#ifdef COLOR
+// Image passes: (r, g, b, ext[b]) per bin, the extinction the same float32 as u_ext's
+// (vdtf.gl.common.use_color_table), so that one fetch gives a sample's colour and its optical
+// depth, bit for bit optical_depth()'s (a second table fetch cost 7-25 % of a render on
+// llvmpipe, docs/benchmarks.md).
+layout(binding = UNIT_COLORS) uniform sampler2D u_colors;
+
+vec4 bin_rgbe(int b, float ratio) {
+    vec4 t = texelFetch(u_colors, ivec2(b, 0), 0);
+    return vec4(t.rgb, t.a * ratio);
+}
+#endif
+
 // 1 - exp(-e) without cancellation for small e (GLSL has no expm1): below 0.5 its Taylor
 // series to e^8 (relative error < 1e-7), above it 1 - exp(-e) loses at most a bit. (Three
 // terms below 1e-3, as before, left 1 - exp(-e) to lose up to 5e-5 just above 1e-3.)

@@ -40,7 +40,6 @@ shared uint s_hi[BINS];
 #endif
 #ifdef COLOR
 layout(std430, binding = BINDING_IMAGE) buffer Image { vec4 g_image[]; };
-layout(binding = UNIT_COLORS) uniform sampler2D u_colors;   // (bins x 1) RGBA32F colours
 #endif
 #ifdef BARE
 layout(std430, binding = BINDING_TRANS) buffer Trans { vec2 g_trans[]; };  // (T, sum of c)
@@ -222,7 +221,12 @@ void main() {
             float ratio;
             vec3 pos;
             bool last = walk_piece(r, w, b, ratio, pos);
+#ifdef COLOR
+            vec4 rgbe = bin_rgbe(b, ratio);
+            float e = rgbe.a;
+#else
             float e = optical_depth(b, ratio);
+#endif
 #else
 #ifdef SKIP
         kr = visible_slice_range(r, kr);
@@ -231,7 +235,12 @@ void main() {
             int b;
             vec3 pos;
             if (!classify(r, depth_of_slice(k), b, pos)) continue;
+#ifdef COLOR
+            vec4 rgbe = bin_rgbe(b, r.ratio);
+            float e = rgbe.a;
+#else
             float e = optical_depth(b, r.ratio);
+#endif
 #endif
             float c = composite(e, tau, tau_err, T);
             alpha += c;
@@ -252,9 +261,9 @@ void main() {
 #endif
 #ifdef COLOR
 #if SHADING
-            rgb += c * shade(r, pos) * texelFetch(u_colors, ivec2(b, 0), 0).rgb;
+            rgb += c * shade(r, pos) * rgbe.rgb;
 #else
-            rgb += c * texelFetch(u_colors, ivec2(b, 0), 0).rgb;
+            rgb += c * rgbe.rgb;
 #endif
 #endif
 #ifdef WEIGHTS

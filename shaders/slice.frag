@@ -14,7 +14,6 @@ layout(binding = UNIT_PREV) uniform sampler2D u_prev;             // (tau, tau_e
 layout(location = 0) out vec2 out_tau;
 #ifdef COLOR
 layout(binding = UNIT_PREV_COLOR) uniform sampler2D u_prev_color; // (rgb, alpha)
-layout(binding = UNIT_COLORS) uniform sampler2D u_colors;
 layout(location = 1) out vec4 out_color;
 #endif
 #ifdef SAMPLES
@@ -35,14 +34,17 @@ void main() {
         Ray r = make_ray(vec2(p) + 0.5);
         vec3 pos;
         if (classify(r, depth_of_slice(u_slice), b, pos)) {
-            c = composite(optical_depth(b, r.ratio), tau, tau_err, T);
 #ifdef COLOR
+            vec4 rgbe = bin_rgbe(b, r.ratio);
+            c = composite(rgbe.a, tau, tau_err, T);
 #if SHADING
-            acc.rgb += c * shade(r, pos) * texelFetch(u_colors, ivec2(b, 0), 0).rgb;
+            acc.rgb += c * shade(r, pos) * rgbe.rgb;
 #else
-            acc.rgb += c * texelFetch(u_colors, ivec2(b, 0), 0).rgb;
+            acc.rgb += c * rgbe.rgb;
 #endif
             acc.a += c;
+#else
+            c = composite(optical_depth(b, r.ratio), tau, tau_err, T);
 #endif
         }
     }

@@ -8,7 +8,8 @@ import numpy as np
 from .bindings import TEXTURE_UNITS
 from .geometry import view_half_extents
 
-__all__ = ["set_common_uniforms", "image_from_rows", "gl_region_box"]
+__all__ = ["set_common_uniforms", "image_from_rows", "gl_region_box", "table_extinction",
+           "use_color_table"]
 
 
 def gl_region_box(region, size):
@@ -56,7 +57,7 @@ def set_common_uniforms(prog, resources, textures, prep, *, min_transmittance=0.
         if name in prog:
             prog[name].value = value
     textures.data.use(TEXTURE_UNITS["volume"])
-    resources.table("ext", np.minimum(prep.extinction, 3.0e38)).use(TEXTURE_UNITS["ext"])
+    resources.table("ext", table_extinction(prep)).use(TEXTURE_UNITS["ext"])
     if prep.region is not None and prep.region.mask is not None:
         resources.mask(prep.region.mask[::-1]).use(TEXTURE_UNITS["region"])
     if textures.gradient is not None:
@@ -70,6 +71,22 @@ def set_common_uniforms(prog, resources, textures, prep, *, min_transmittance=0.
         textures.gradient_magnitude_texture(volume).use(TEXTURE_UNITS["gradmag"])
         if "u_vg_offset" in prog:
             prog["u_vg_offset"].value = textures.gradmag_offset
+
+
+def table_extinction(prep):
+    """The extinction per bin as the passes read it: ``-ln(1 - A[b])``, opaque bins at 3e38."""
+    return np.minimum(prep.extinction, 3.0e38)
+
+
+def use_color_table(resources, prep, color):
+    """Bind the colour table of an image pass: ``(r, g, b, ext[b])`` per bin.
+
+    The fourth channel holds the same float32 extinction as the ``ext`` table, so that an image
+    pass takes a sample's colour and optical depth from one fetch (``bin_rgbe`` in the shaders)
+    with the same arithmetic as ``optical_depth()``.
+    """
+    table = np.column_stack([np.asarray(color, dtype=np.float64), table_extinction(prep)])
+    resources.table("colors", table, 4).use(TEXTURE_UNITS["colors"])
 
 
 def image_from_rows(arr, w, h, c):

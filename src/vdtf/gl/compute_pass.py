@@ -17,7 +17,7 @@ import numpy as np
 
 from .bindings import LOCAL_SIZE, STORAGE_BINDINGS, TEXTURE_UNITS
 from .bricks import BRICK, flags_texture
-from .common import gl_region_box, image_from_rows, set_common_uniforms
+from .common import gl_region_box, image_from_rows, set_common_uniforms, use_color_table
 from .geometry import view_half_extents
 
 __all__ = ["run_compute", "integral_tables", "fixed_to_float", "fixed_shift", "SHARED_HIST_MAX_BINS",
@@ -171,8 +171,7 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
     if color is not None:
         img = resources.buffer("image", 16 * w * h)
         img.bind_to_storage_buffer(STORAGE_BINDINGS["image"])
-        resources.table("colors", np.column_stack([color, np.ones(bins)]), 4).use(
-            TEXTURE_UNITS["colors"])
+        use_color_table(resources, prep, color)
     if table is not None:
         resources.table("integral_hi", table[0]).use(TEXTURE_UNITS["integral_hi"])
         resources.table("integral_lo", table[1]).use(TEXTURE_UNITS["integral_lo"])

@@ -15,7 +15,7 @@ import contextlib
 import numpy as np
 
 from .bindings import TEXTURE_UNITS
-from .common import gl_region_box, image_from_rows, set_common_uniforms
+from .common import gl_region_box, image_from_rows, set_common_uniforms, use_color_table
 from .geometry import (FAR_LIMIT, SQUARE, clip_to_rect, convex_hull, polygon_rows, region_ndc,
                        slice_polygons)
 
@@ -76,8 +76,7 @@ def composite_slices(resources, textures, prep, defines, *, color=None, consumer
     prog = resources.program("slice.vert", "slice.frag", **d)
     set_common_uniforms(prog, resources, textures, prep, min_transmittance=min_transmittance)
     if color is not None:
-        resources.table("colors", np.column_stack([color, np.ones(prep.bins)]), 4).use(
-            TEXTURE_UNITS["colors"])
+        use_color_table(resources, prep, color)
     vbo, vao = resources.polygon_vao(prog)
     polys = slice_polygons(plan)
     clip = None  # a region's box, in NDC: every polygon is clipped to it
