@@ -52,6 +52,19 @@ uniform int u_bins;
 uniform float u_min_transmittance;  // 0: exact; image passes may stop a ray below this
 layout(binding = UNIT_EXT) uniform sampler2D u_ext;  // (bins x 1) R32F: -ln(1 - A[b])
 uniform ivec4 u_region_box;  // pixels that count: GL columns x..z-1, GL rows (bottom first) y..w-1
+
+// What the per-sample code reads of the uniforms: copies made once, by load_uniforms() (the
+// first statement of every main() that includes this file). llvmpipe reads a uniform inside a
+// branch or loop of a compute shader as a gather, one bounds-checked load per invocation, at
+// every read (invocation 0 may be inactive there), and at the top of main() as one load: the
+// copies took 8-16 % off a render (docs/benchmarks.md). Each copy adds u_zero, a uniform never
+// set and so 0 (GL initializes uniforms to zero), which keeps the compiler from folding the copy
+// back into reads of the uniform.
+uniform int u_zero;
+ivec3 c_dims;
+float c_ds, c_ds_over_u, c_span, c_min_transmittance;
+int c_slices, c_bins;
+vec2 c_range;
 #if REGION_MASK
 layout(binding = UNIT_REGION) uniform usampler2D u_region;  // (W x H) R8UI, GL rows: 0 = left out
 #endif
@@ -61,9 +74,10 @@ layout(binding = UNIT_REGION) uniform usampler2D u_region;  // (W x H) R8UI, GL 
 // where every value the brick can hold has an opacity below skip_threshold.
 layout(binding = UNIT_BRICKS) uniform usampler3D u_bricks;
 uniform ivec3 u_brick_dims;
+ivec3 c_brick_dims;
 
 ivec3 brick_of(vec3 c) {
-    return clamp(ivec3(floor(c * (1.0 / float(BRICK)))), ivec3(0), u_brick_dims - 1);
+    return clamp(ivec3(floor(c * (1.0 / float(BRICK)))), ivec3(0), c_brick_dims - 1);
 }
 
 bool brick_visible(ivec3 b) {
@@ -103,14 +117,14 @@ Ray make_ray(vec2 pixel_centre) {
         r.dir = normalize(d);
         r.a = u_p0 + u_d0 * (ndc.x * u_right_h + ndc.y * u_up_h) * u_inv_spacing;
         r.g = d * u_inv_spacing;
-        r.ratio = u_ds_over_u * length(d);
+        r.ratio = c_ds_over_u * length(d);
     } else {
         r.dir = u_fwd;
         r.a = u_p0 + (ndc.x * u_right_h + ndc.y * u_up_h) * u_inv_spacing;
         r.g = u_fwd * u_inv_spacing;
-        r.ratio = u_ds_over_u;
+        r.ratio = c_ds_over_u;
     }
-    vec3 nmax = vec3(u_dims - 1);
+    vec3 nmax = vec3(c_dims - 1);
     float lo = -3.0e38, hi = 3.0e38;
     for (int i = 0; i < 3; ++i) {
         if (abs(r.g[i]) > 1e-30) {
@@ -132,16 +146,16 @@ Ray make_ray(vec2 pixel_centre) {
 // exact inside test in classify() decides).
 ivec2 slice_range(Ray r) {
     if (r.zhi < r.zlo) return ivec2(0, -1);
-    float f0 = r.zlo / u_ds - 0.5;
-    float f1 = r.zhi / u_ds - 0.5;
+    float f0 = r.zlo / c_ds - 0.5;
+    float f1 = r.zhi / c_ds - 0.5;
     int k0 = int(max(floor(f0) - 1.0, 0.0));
-    int k1 = int(min(ceil(f1) + 1.0, float(u_slices - 1)));
+    int k1 = int(min(ceil(f1) + 1.0, float(c_slices - 1)));
     return ivec2(k0, k1);
 }
 
 // Depth of plane k, measured from the first plane (d0).
 float depth_of_slice(int k) {
-    return (float(k) + 0.5) * u_ds;
+    return (float(k) + 0.5) * c_ds;
 }
 
 #ifdef SKIP
@@ -163,9 +177,9 @@ int first_visible_slice(Ray r, int k, int kend, int step) {
             zx = step > 0 ? min(zx, z) : max(zx, z);
         }
         if (step > 0)
-            k = max(k, int(min(ceil((zx - margin) / u_ds - 0.5) - 1.0, float(kend))));
+            k = max(k, int(min(ceil((zx - margin) / c_ds - 0.5) - 1.0, float(kend))));
         else
-            k = min(k, int(max(floor((zx + margin) / u_ds - 0.5) + 1.0, float(kend))));
+            k = min(k, int(max(floor((zx + margin) / c_ds - 0.5) + 1.0, float(kend))));
     }
     return k;
 }
@@ -190,14 +204,14 @@ ivec2 visible_slice_range(Ray r, ivec2 kr) {
 vec4 fetch4(ivec3 i) {
     vec4 v = vec4(texelFetch(u_volume, i, 0));
 #if HAS_NONFINITE
-    v = mix(v, mix(vec4(u_range.x), vec4(u_range.y), greaterThan(v, vec4(0.0))), isinf(v));
+    v = mix(v, mix(vec4(c_range.x), vec4(c_range.y), greaterThan(v, vec4(0.0))), isinf(v));
 #endif
-    return v - u_range.x;
+    return v - c_range.x;
 }
 
 float fetch(ivec3 i) {
 #if CELL_LAYOUT == 2
-    return float(texelFetch(u_volume, i, 0).r & 255u) - u_range.x;
+    return float(texelFetch(u_volume, i, 0).r & 255u) - c_range.x;
 #else
     return fetch4(i).x;
 #endif
@@ -207,16 +221,16 @@ float fetch(ivec3 i) {
 // CELL_LAYOUT 2: uint8 data, all eight corners of the cell in one RG32UI texel (byte c of word
 // w: corner c of fetch4's order on the face z = k + w)
 vec4 unpack_face(uint t) {
-    return vec4(uvec4(t, t >> 8u, t >> 16u, t >> 24u) & 255u) - u_range.x;
+    return vec4(uvec4(t, t >> 8u, t >> 16u, t >> 24u) & 255u) - c_range.x;
 }
 #endif
 #else
 float fetch(ivec3 i) {
     float v = float(texelFetch(u_volume, i, 0).r);
 #if HAS_NONFINITE
-    if (isinf(v)) v = v > 0.0 ? u_range.y : u_range.x;
+    if (isinf(v)) v = v > 0.0 ? c_range.y : c_range.x;
 #endif
-    return v - u_range.x;
+    return v - c_range.x;
 }
 #if CELL_LAYOUT == 3
 // The corners of the face z = k of the cell at (i, j, k) in fetch4's order, v(i, j, k),
@@ -225,12 +239,12 @@ float fetch(ivec3 i) {
 // / (nx, ny) lies half a texel inside that footprint, so float rounding cannot move it, and the
 // layer index is exact.
 vec4 gather4(ivec3 i) {
-    vec2 uv = (vec2(i.xy) + 1.0) / vec2(u_dims.xy);
+    vec2 uv = (vec2(i.xy) + 1.0) / vec2(c_dims.xy);
     vec4 v = vec4(textureGather(u_volume, vec3(uv, float(i.z)), 0).wzxy);
 #if HAS_NONFINITE
-    v = mix(v, mix(vec4(u_range.x), vec4(u_range.y), greaterThan(v, vec4(0.0))), isinf(v));
+    v = mix(v, mix(vec4(c_range.x), vec4(c_range.y), greaterThan(v, vec4(0.0))), isinf(v));
 #endif
-    return v - u_range.x;
+    return v - c_range.x;
 }
 #endif
 #endif
@@ -245,15 +259,16 @@ float lerp(float a, float b, float t) {
 // but its weights may have only 8 fractional bits, so histograms never use it.
 layout(binding = UNIT_FILTERED) uniform sampler3D u_filtered;
 uniform vec2 u_filter_scale;  // value = texel * scale.x + scale.y
+vec2 c_filter_scale;
 #endif
 
 float interpolate(vec3 c) {
 #if HW_FILTER
-    return texture(u_filtered, (c + 0.5) / vec3(u_dims)).r * u_filter_scale.x
-           + (u_filter_scale.y - u_range.x);
+    return texture(u_filtered, (c + 0.5) / vec3(c_dims)).r * c_filter_scale.x
+           + (c_filter_scale.y - c_range.x);
 #elif INTERP_LINEAR && CELL_LAYOUT
     // the same arithmetic as below, on the same corners
-    ivec3 i0 = min(ivec3(floor(c)), u_dims - 2);
+    ivec3 i0 = min(ivec3(floor(c)), c_dims - 2);
     vec3 f = c - vec3(i0);
 #if CELL_LAYOUT == 2
     uvec2 t = texelFetch(u_volume, i0, 0).rg;
@@ -269,7 +284,7 @@ float interpolate(vec3 c) {
     float c11 = lerp(q1.z, q1.w, f.x);
     return lerp(lerp(c00, c10, f.y), lerp(c01, c11, f.y), f.z);
 #elif INTERP_LINEAR
-    ivec3 i0 = min(ivec3(floor(c)), u_dims - 2);
+    ivec3 i0 = min(ivec3(floor(c)), c_dims - 2);
     vec3 f = c - vec3(i0);
     float c00 = lerp(fetch(i0), fetch(i0 + ivec3(1, 0, 0)), f.x);
     float c10 = lerp(fetch(i0 + ivec3(0, 1, 0)), fetch(i0 + ivec3(1, 1, 0)), f.x);
@@ -277,7 +292,7 @@ float interpolate(vec3 c) {
     float c11 = lerp(fetch(i0 + ivec3(0, 1, 1)), fetch(i0 + ivec3(1, 1, 1)), f.x);
     return lerp(lerp(c00, c10, f.y), lerp(c01, c11, f.y), f.z);
 #else
-    ivec3 i = min(ivec3(floor(c + 0.5)), u_dims - 1);
+    ivec3 i = min(ivec3(floor(c + 0.5)), c_dims - 1);
     return fetch(i);
 #endif
 }
@@ -291,13 +306,15 @@ float interpolate(vec3 c) {
 // TF2D_PACKED: 8- and 16-bit integer data in an RG16UI texture (the raw value, offset binary
 // for signed data, and q = 65535 g'), else RG32F (v - lo, g').
 uniform int u_gbins;  // Ng
+int c_gbins;
 #if TF2D_PACKED
 layout(binding = UNIT_GRADMAG) uniform usampler3D u_valgrad;
 uniform float u_vg_offset;  // -32768 for signed data, else 0
+float c_vg_offset;
 
 vec2 fetch_vg(ivec3 i) {
     uvec2 t = texelFetch(u_valgrad, i, 0).rg;
-    return vec2((float(t.r) + u_vg_offset) - u_range.x, float(t.g) / 65535.0);
+    return vec2((float(t.r) + c_vg_offset) - c_range.x, float(t.g) / 65535.0);
 }
 #else
 layout(binding = UNIT_GRADMAG) uniform sampler3D u_valgrad;
@@ -313,7 +330,7 @@ vec2 lerp2(vec2 a, vec2 b, float t) {
 
 vec2 interpolate_vg(vec3 c) {
 #if INTERP_LINEAR
-    ivec3 i0 = min(ivec3(floor(c)), u_dims - 2);
+    ivec3 i0 = min(ivec3(floor(c)), c_dims - 2);
     vec3 f = c - vec3(i0);
     vec2 c00 = lerp2(fetch_vg(i0), fetch_vg(i0 + ivec3(1, 0, 0)), f.x);
     vec2 c10 = lerp2(fetch_vg(i0 + ivec3(0, 1, 0)), fetch_vg(i0 + ivec3(1, 1, 0)), f.x);
@@ -321,18 +338,18 @@ vec2 interpolate_vg(vec3 c) {
     vec2 c11 = lerp2(fetch_vg(i0 + ivec3(0, 1, 1)), fetch_vg(i0 + ivec3(1, 1, 1)), f.x);
     return lerp2(lerp2(c00, c10, f.y), lerp2(c01, c11, f.y), f.z);
 #else
-    return fetch_vg(min(ivec3(floor(c + 0.5)), u_dims - 1));
+    return fetch_vg(min(ivec3(floor(c + 0.5)), c_dims - 1));
 #endif
 }
 
 int gradient_bin(float g) {
 #if INTERP_LINEAR
-    float x = clamp(g * float(u_gbins), 0.0, float(u_gbins));
-    return min(int(floor(x)), u_gbins - 1);
+    float x = clamp(g * float(c_gbins), 0.0, float(c_gbins));
+    return min(int(floor(x)), c_gbins - 1);
 #else
     // a voxel's g' is q / 65535 exactly: its bin in integers, exact on the edges
     int q = int(round(g * 65535.0));
-    return min((q * u_gbins) / 65535, u_gbins - 1);
+    return min((q * c_gbins) / 65535, c_gbins - 1);
 #endif
 }
 #endif
@@ -342,7 +359,7 @@ int gradient_bin(float g) {
 bool classify(Ray r, float z, out int bin, out vec3 c) {
     c = r.a + r.g * z;
     bin = 0;
-    if (any(lessThan(c, vec3(0.0))) || any(greaterThan(c, vec3(u_dims - 1)))) return false;
+    if (any(lessThan(c, vec3(0.0))) || any(greaterThan(c, vec3(c_dims - 1)))) return false;
 #ifdef TF2D
     vec2 vg = interpolate_vg(c);
     float v = vg.x;
@@ -352,10 +369,10 @@ bool classify(Ray r, float z, out int bin, out vec3 c) {
     if (isnan(v)) return false;
     // (v - lo) * N / (hi - lo) (fetch() subtracted lo), multiplied first as in the reference:
     // exact on bin edges
-    float x = clamp(v * float(u_bins) / u_span, 0.0, float(u_bins));
-    bin = min(int(floor(x)), u_bins - 1);
+    float x = clamp(v * float(c_bins) / c_span, 0.0, float(c_bins));
+    bin = min(int(floor(x)), c_bins - 1);
 #ifdef TF2D
-    bin = bin * u_gbins + gradient_bin(vg.y);
+    bin = bin * c_gbins + gradient_bin(vg.y);
 #endif
     return true;
 }
@@ -415,7 +432,7 @@ vec3 fetch_gradient(ivec3 i) {
 // The same weights as interpolate(): trilinear from texelFetch, or the nearest voxel.
 vec3 interpolate_gradient(vec3 c) {
 #if INTERP_LINEAR
-    ivec3 i0 = min(ivec3(floor(c)), u_dims - 2);
+    ivec3 i0 = min(ivec3(floor(c)), c_dims - 2);
     vec3 f = c - vec3(i0);
     vec3 c00 = mix(fetch_gradient(i0), fetch_gradient(i0 + ivec3(1, 0, 0)), f.x);
     vec3 c10 = mix(fetch_gradient(i0 + ivec3(0, 1, 0)), fetch_gradient(i0 + ivec3(1, 1, 0)), f.x);
@@ -423,7 +440,7 @@ vec3 interpolate_gradient(vec3 c) {
     vec3 c11 = mix(fetch_gradient(i0 + ivec3(0, 1, 1)), fetch_gradient(i0 + ivec3(1, 1, 1)), f.x);
     return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
 #else
-    return fetch_gradient(min(ivec3(floor(c + 0.5)), u_dims - 1));
+    return fetch_gradient(min(ivec3(floor(c + 0.5)), c_dims - 1));
 #endif
 }
 
@@ -449,6 +466,7 @@ float shade(Ray r, vec3 c) {
 // times the fraction of the value's run that lies in that bin. A piece composites like a
 // sample. The walk runs in either direction over the same boundaries (the adjoint walks back).
 uniform int u_substeps;
+int c_substeps;
 #if INTERP_LINEAR
 const float PLANE_OFFSET = 0.0;
 #else
@@ -475,7 +493,7 @@ struct Walk {
 };
 
 float value_at(Ray r, float z) {
-    return interpolate(clamp(r.a + r.g * z, vec3(0.0), vec3(u_dims - 1)));
+    return interpolate(clamp(r.a + r.g * z, vec3(0.0), vec3(c_dims - 1)));
 }
 
 // A walk from depth z0 to z1 (either order), depths measured from the first plane as in Ray.
@@ -497,10 +515,10 @@ Walk walk_begin(Ray r, float z0, float z1) {
             w.j[i] = int(ceil(c[i] - PLANE_OFFSET)) - 1;
         }
     }
-    w.kslab = w.dir > 0.0 ? int(floor(z0 / u_ds)) + 1 : int(ceil(z0 / u_ds)) - 1;
+    w.kslab = w.dir > 0.0 ? int(floor(z0 / c_ds)) + 1 : int(ceil(z0 / c_ds)) - 1;
     w.seg0 = z0;
     w.seg1 = z0;
-    w.sub = u_substeps;
+    w.sub = c_substeps;
     w.za = z0;
     w.zb = z0;
 #if INTERP_LINEAR
@@ -534,7 +552,7 @@ bool next_segment(Ray r, inout Walk w) {
                 if (w.dir * (zp[i] - zn) < 0.0) zn = zp[i];
             }
         }
-        float zs = float(w.kslab) * u_ds;
+        float zs = float(w.kslab) * c_ds;
         if (w.dir * (zs - zn) < 0.0) zn = zs;
         for (int i = 0; i < 3; ++i) {
             if (w.jstep[i] != 0 && w.dir * (zp[i] - zn) <= 0.0) w.j[i] += w.jstep[i];
@@ -561,10 +579,10 @@ bool next_segment(Ray r, inout Walk w) {
 // The next sub-piece with a finite value (of the current segment only, with same_segment).
 bool next_subpiece(Ray r, inout Walk w, bool same_segment) {
     for (;;) {
-        if (w.sub >= u_substeps) {
+        if (w.sub >= c_substeps) {
             if (same_segment || !next_segment(r, w)) return false;
         }
-        int m = u_substeps;
+        int m = c_substeps;
         float lo = min(w.seg0, w.seg1), hi = max(w.seg0, w.seg1);
         int ka = w.dir > 0.0 ? w.sub : m - w.sub;
         int kb = w.dir > 0.0 ? w.sub + 1 : m - w.sub - 1;
@@ -585,16 +603,16 @@ bool next_subpiece(Ray r, inout Walk w, bool same_segment) {
         if (!(za != zb) || isnan(va) || isnan(vb)) continue;
         w.za = za;
         w.zb = zb;
-        w.len = abs(zb - za) * (r.ratio / u_ds);
-        float x0 = clamp(va * float(u_bins) / u_span, 0.0, float(u_bins));
-        float x1 = clamp(vb * float(u_bins) / u_span, 0.0, float(u_bins));
+        w.len = abs(zb - za) * (r.ratio / c_ds);
+        float x0 = clamp(va * float(c_bins) / c_span, 0.0, float(c_bins));
+        float x1 = clamp(vb * float(c_bins) / c_span, 0.0, float(c_bins));
         w.xa = x0;
         w.xb = x1;
         w.xmin = min(x0, x1);
         w.xmax = max(x0, x1);
         w.level = !(w.xmax > w.xmin);
-        int blo = min(int(floor(w.xmin)), u_bins - 1);
-        int bhi = w.level ? blo : max(min(int(ceil(w.xmax)) - 1, u_bins - 1), blo);
+        int blo = min(int(floor(w.xmin)), c_bins - 1);
+        int bhi = w.level ? blo : max(min(int(ceil(w.xmax)) - 1, c_bins - 1), blo);
         if (x1 >= x0) {
             w.bin = blo;
             w.bin_end = bhi;
@@ -622,7 +640,7 @@ bool walk_piece(Ray r, inout Walk w, out int bin, out float ratio, out vec3 pos)
     }
     bin = b;
     ratio = frac * w.len;
-    pos = clamp(r.a + r.g * (w.za + t * (w.zb - w.za)), vec3(0.0), vec3(u_dims - 1));
+    pos = clamp(r.a + r.g * (w.za + t * (w.zb - w.za)), vec3(0.0), vec3(c_dims - 1));
     return b == w.bin_end;
 }
 
@@ -646,6 +664,34 @@ bool walk_next(Ray r, inout Walk w, bool same_segment, out int bin, out float ra
 
 // The depth interval [z0, z1] a pre-integrated ray covers (empty when z1 <= z0).
 vec2 walk_range(Ray r) {
-    return vec2(max(r.zlo, 0.0), min(r.zhi, float(u_slices) * u_ds));
+    return vec2(max(r.zlo, 0.0), min(r.zhi, float(c_slices) * c_ds));
 }
 #endif
+
+// The copies of the uniforms the per-sample code reads (see c_dims above).
+void load_uniforms() {
+    float zero = float(u_zero);
+    c_dims = u_dims + u_zero;
+    c_ds = u_ds + zero;
+    c_ds_over_u = u_ds_over_u + zero;
+    c_span = u_span + zero;
+    c_min_transmittance = u_min_transmittance + zero;
+    c_slices = u_slices + u_zero;
+    c_bins = u_bins + u_zero;
+    c_range = u_range + zero;
+#ifdef SKIP
+    c_brick_dims = u_brick_dims + u_zero;
+#endif
+#if HW_FILTER
+    c_filter_scale = u_filter_scale + zero;
+#endif
+#ifdef TF2D
+    c_gbins = u_gbins + u_zero;
+#if TF2D_PACKED
+    c_vg_offset = u_vg_offset + zero;
+#endif
+#endif
+#ifdef PREINT
+    c_substeps = u_substeps + u_zero;
+#endif
+}

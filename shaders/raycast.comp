@@ -72,9 +72,10 @@ void global_add(int b, uint lo, uint hi) {
 }
 
 uniform float u_fixed_scale;  // 2^(48 + k): k > 0 for faint volumes (see _fixed_shift)
+float c_fixed_scale;  // its copy (common.glsl's load_uniforms())
 
 void hist_add(int b, float c) {
-    float x = c * u_fixed_scale;
+    float x = c * c_fixed_scale;
     float xh = floor(x * (1.0 / 4294967296.0));
     uint hi = uint(xh);
     uint lo = uint(x - xh * 4294967296.0 + 0.5);
@@ -97,7 +98,7 @@ layout(binding = UNIT_INTEGRAL_HI) uniform sampler2D u_integral_hi;
 layout(binding = UNIT_INTEGRAL_LO) uniform sampler2D u_integral_lo;
 
 void integral_at(float x, out float hi, out float lo) {
-    int b = min(int(floor(x)), u_bins - 1);
+    int b = min(int(floor(x)), c_bins - 1);
     float f = x - float(b);
     hi = texelFetch(u_integral_hi, ivec2(b, 0), 0).r;
     lo = texelFetch(u_integral_lo, ivec2(b, 0), 0).r + f * texelFetch(u_ext, ivec2(b, 0), 0).r;
@@ -105,6 +106,10 @@ void integral_at(float x, out float hi, out float lo) {
 #endif
 
 void main() {
+    load_uniforms();
+#ifdef HISTOGRAM
+    c_fixed_scale = u_fixed_scale + float(u_zero);
+#endif
     uint lid = gl_LocalInvocationIndex;
 #if defined(HISTOGRAM) && defined(SHARED_HIST)
     for (uint b = lid; b < uint(BINS); b += WG_INVOCATIONS) { s_lo[b] = 0u; s_hi[b] = 0u; }
@@ -202,7 +207,7 @@ void main() {
                 e = w.len * (d / (w.xb - w.xa));
             }
             alpha += composite(e, tau, tau_err, T);
-            if (T <= u_min_transmittance) break;
+            if (T <= c_min_transmittance) break;
         }
 #else
 #ifdef PREINT
@@ -275,7 +280,7 @@ void main() {
             // exact: nothing behind an opaque sample contributes; image-only passes may stop
             // once the transmittance is below u_min_transmittance (their alpha then misses
             // at most that much per pixel)
-            if (T <= u_min_transmittance) {
+            if (T <= c_min_transmittance) {
 #if defined(PREINT) && defined(WEIGHTS)
                 // the adjoint walks back from the end of this segment: count all of it
                 int b2;

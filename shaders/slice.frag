@@ -21,6 +21,7 @@ layout(location = 1) out vec2 out_sample;
 #endif
 
 void main() {
+    load_uniforms();
     ivec2 p = ivec2(gl_FragCoord.xy);
     vec2 prev = texelFetch(u_prev, p, 0).rg;
     precise float tau = prev.r, tau_err = prev.g;
@@ -30,7 +31,7 @@ void main() {
 #endif
     float c = 0.0;
     int b = 0;
-    if (T > u_min_transmittance && in_region(p)) {
+    if (T > c_min_transmittance && in_region(p)) {
         Ray r = make_ray(vec2(p) + 0.5);
         vec3 pos;
         if (classify(r, depth_of_slice(u_slice), b, pos)) {
