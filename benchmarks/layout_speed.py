@@ -2,7 +2,9 @@
 
 ``Renderer(data_layout=...)`` holds the values as cells (a cell's corners a texel: one or two
 fetches a trilinear sample, 4-8× the memory), as ``"gather"`` (one value a texel of a 2-D array
-texture, two ``textureGather`` a sample) or as voxels (eight fetches). Every layout gives
+texture, two ``textureGather`` a sample), as ``"pair"`` (a voxel and its z neighbour a texel of
+a 2-D array texture, one ``textureGather`` a sample, twice the memory: 8- and 16-bit integers)
+or as voxels (eight fetches). Every layout gives
 bit-identical results; they differ in fetches and in memory, and which one is faster depends on
 whether the cells stay in the caches. This script times them where it matters, in the passes
 themselves (a kernel that times the fetches alone, ``fetch_cost.py``, reuses far more of what
@@ -17,7 +19,8 @@ it fetches than a render does):
 interleaving the layouts round by round (median of ``--rounds``), and checking that their
 results are equal to the last bit. The table gives each layout's time and its ratio to the
 cells', and which layout ``"auto"`` takes. Writes ``benchmarks/results/layout_speed.csv`` and
-``layout_speed.png`` (the gather layout's time over the cells' against the cells' memory).
+``layout_speed.png`` (the gather and pair layouts' time over the cells' against the cells'
+memory).
 
 Usage::
 
@@ -42,7 +45,7 @@ from vtk_speed import VTK_MIN_TRANSMITTANCE, parse_view, transfer_function
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "results"
-LAYOUTS = ("cell", "gather", "voxel")
+LAYOUTS = ("cell", "gather", "pair", "voxel")
 
 
 def volumes(names, crops, toy):
@@ -98,8 +101,10 @@ def plot(rows, path):
     fig, ax = plt.subplots(figsize=(7, 4.2))
     for (pas, r), marker in zip(sorted({(x["pass"], int(x["r"])) for x in rows}), "os^vDP"):
         pts = [x for x in rows if (x["pass"], int(x["r"])) == (pas, r)]
-        ax.scatter([float(x["cells MiB"]) for x in pts], [float(x["gather/cell"]) for x in pts],
-                   marker=marker, label=f"{pas}, {r}²", alpha=0.75)
+        for layout, colour in (("gather", "C0"), ("pair", "C2")):
+            ax.scatter([float(x["cells MiB"]) for x in pts],
+                       [float(x[f"{layout}/cell"]) for x in pts], marker=marker, color=colour,
+                       label=f"{layout}: {pas}, {r}²", alpha=0.75)
     ax.axhline(1.0, color="0.5", lw=0.8)
     ax.axvline(CELL_AUTO_MAX_BYTES / 2**20, color="C3", lw=0.8, ls="--",
                label='"auto" takes cells up to here')
@@ -108,8 +113,8 @@ def plot(rows, path):
     ax.set_xticks(mibs, [str(m) for m in mibs])
     ax.minorticks_off()
     ax.set_xlabel("cell texture (MiB)")
-    ax.set_ylabel("gather layout's time / cells'")
-    ax.set_title("Which layout is faster, by the cells' memory (below 1: gather)")
+    ax.set_ylabel("layout's time / cells'")
+    ax.set_title("Which layout is faster, by the cells' memory (below 1: not the cells)")
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -150,6 +155,7 @@ def main(argv=None):
                        "auto": auto, "view": f"{az:g},{el:g}", "r": r, "pass": pas}
                 row.update({f"{k} ms": t[k] * 1e3 for k in LAYOUTS})
                 row["gather/cell"] = t["gather"] / t["cell"]
+                row["pair/cell"] = t["pair"] / t["cell"]
                 row["voxel/cell"] = t["voxel"] / t["cell"]
                 row["bit-identical"] = "yes" if same else "NO"
                 rows.append(row)
@@ -163,11 +169,13 @@ def main(argv=None):
         return 0
     write_csv(args.output / "layout_speed.csv", rows)
     print_table(["data", "cells MiB", "auto", "view", "size", "pass", "cell ms", "gather ms",
-                 "voxel ms", "gather/cell", "voxel/cell", "bit-identical"],
+                 "pair ms", "voxel ms", "gather/cell", "pair/cell", "voxel/cell",
+                 "bit-identical"],
                 [[x["dataset"], f"{x['cells MiB']:g}", x["auto"], x["view"], str(x["r"]),
                   x["pass"], f"{x['cell ms']:.1f}", f"{x['gather ms']:.1f}",
-                  f"{x['voxel ms']:.1f}", f"{x['gather/cell']:.2f}", f"{x['voxel/cell']:.2f}",
-                  x["bit-identical"]] for x in rows])
+                  f"{x['pair ms']:.1f}", f"{x['voxel ms']:.1f}", f"{x['gather/cell']:.2f}",
+                  f"{x['pair/cell']:.2f}", f"{x['voxel/cell']:.2f}", x["bit-identical"]]
+                 for x in rows])
     plot(rows, args.output / "layout_speed.png")
     bad = [x for x in rows if x["bit-identical"] != "yes"]
     if bad:

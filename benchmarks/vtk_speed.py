@@ -15,7 +15,7 @@ For the tooth (built in) and the foot (shared data; a missing file is skipped wi
 * ``vh`` and ``bare``: the compute visibility histogram and the bare pass over the same samples;
 * the profile of the exact path by what it is made of: ``voxel@1/255`` is ``exact@1/255`` with
   the data texture in the voxel layout (eight ``texelFetch`` a trilinear sample, where the
-  default layout takes one or two: cells for the tooth, ``"gather"`` for the foot; the layouts
+  default layout takes one: cells for the tooth, ``"pair"`` for the foot; the layouts
   against each other: ``layout_speed.py``), ``nearest@1/255`` with nearest interpolation (one
   fetch and no arithmetic: the floor of what interpolation can cost);
 

@@ -12,11 +12,17 @@
 //   TF2D           2D transfer function: bins are b * Ng + c over value x gradient magnitude
 //   CELL_LAYOUT    0 one value a texel; 1 a cell face's four corners (fetch4); 2 all eight
 //                  corners of a uint8 cell (unpack_face); 3 one value a texel of a 2D array
-//                  texture, a layer a z slice (gather4: a face's four corners a fetch)
+//                  texture, a layer a z slice (gather4: a face's four corners a fetch); 4 the
+//                  same with a voxel and its z neighbour a texel (gather_pair: all eight
+//                  corners of a cell a fetch)
+//   PAIR_BITS      CELL_LAYOUT 4: the bits of a voxel in a pair texel (8 or 16)
 // and, for every program, the table of vdtf/gl/bindings.py: UNIT_* (texture units),
 // BINDING_* (storage buffers), LOCAL_SIZE (compute workgroup edge), AMBIENT and DIFFUSE.
 
-#if CELL_LAYOUT == 3
+#if CELL_LAYOUT == 4
+// pairs are unsigned texels whatever the data's sign (pair_lo/pair_hi sign-extend)
+layout(binding = UNIT_VOLUME) uniform usampler2DArray u_volume;
+#elif CELL_LAYOUT == 3
 #if DATA_KIND == 1
 layout(binding = UNIT_VOLUME) uniform usampler2DArray u_volume;
 #elif DATA_KIND == 2
@@ -224,6 +230,42 @@ vec4 unpack_face(uint t) {
     return vec4(uvec4(t, t >> 8u, t >> 16u, t >> 24u) & 255u) - c_range.x;
 }
 #endif
+#elif CELL_LAYOUT == 4
+// CELL_LAYOUT 4 (vdtf.gl.textures.z_pairs): texel (i, j, k) holds the bits of v(i, j, k) in its
+// low PAIR_BITS and those of v(i, j, k + 1) in the next PAIR_BITS; signed data (DATA_KIND 2)
+// as two's complement, sign-extended here. Integers below 2^24: float() is exact.
+#if DATA_KIND == 2
+vec4 pair_lo(uvec4 t) {
+    return vec4(ivec4(t << uint(32 - PAIR_BITS)) >> (32 - PAIR_BITS));
+}
+
+vec4 pair_hi(uvec4 t) {
+    return vec4(ivec4(t << uint(32 - 2 * PAIR_BITS)) >> (32 - PAIR_BITS));
+}
+#else
+const uint PAIR_MASK = (1u << uint(PAIR_BITS)) - 1u;
+
+vec4 pair_lo(uvec4 t) {
+    return vec4(t & PAIR_MASK);
+}
+
+vec4 pair_hi(uvec4 t) {
+    return vec4((t >> uint(PAIR_BITS)) & PAIR_MASK);
+}
+#endif
+
+float fetch(ivec3 i) {
+    return pair_lo(uvec4(texelFetch(u_volume, i, 0).r)).x - c_range.x;
+}
+
+// The eight corners of the cell at (i, j, k), the faces z = k (q0) and z = k + 1 (q1) in
+// fetch4's order, by one textureGather of layer k (the footprint as in gather4 below).
+void gather_pair(ivec3 i, out vec4 q0, out vec4 q1) {
+    vec2 uv = (vec2(i.xy) + 1.0) / vec2(c_dims.xy);
+    uvec4 t = textureGather(u_volume, vec3(uv, float(i.z)), 0).wzxy;
+    q0 = pair_lo(t) - c_range.x;
+    q1 = pair_hi(t) - c_range.x;
+}
 #else
 float fetch(ivec3 i) {
     float v = float(texelFetch(u_volume, i, 0).r);
@@ -275,6 +317,9 @@ float interpolate(vec3 c) {
     vec4 q0 = unpack_face(t.x), q1 = unpack_face(t.y);
 #elif CELL_LAYOUT == 3
     vec4 q0 = gather4(i0), q1 = gather4(i0 + ivec3(0, 0, 1));
+#elif CELL_LAYOUT == 4
+    vec4 q0, q1;
+    gather_pair(i0, q0, q1);
 #else
     vec4 q0 = fetch4(i0), q1 = fetch4(i0 + ivec3(0, 0, 1));
 #endif

@@ -137,5 +137,6 @@ def test_layout_speed_runs_and_the_layouts_agree(tmp_path, gl_context):
     assert all(r["bit-identical"] == "yes" for r in rows)
     # the toy tooth (13x12x21 uint8) is far below the limit: "auto" takes all eight corners
     assert {r["auto"] for r in rows} == {"cell8"}
-    assert all(float(r[f"{k} ms"]) > 0 for r in rows for k in ("cell", "gather", "voxel"))
+    assert all(float(r[f"{k} ms"]) > 0 for r in rows
+               for k in ("cell", "gather", "pair", "voxel"))
     assert (tmp_path / "layout_speed.png").stat().st_size > 0

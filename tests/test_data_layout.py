@@ -3,7 +3,8 @@
 The cell layout holds a cell's corners in a texel (all eight of a uint8 cell, else the four of a
 face), so that the shader's trilinear interpolation takes one or two fetches instead of eight.
 The gather layout keeps one value a texel, in a 2-D array texture whose ``textureGather``
-returns a face's four corners. Every layout interpolates the same corners with the same
+returns a face's four corners; the pair layout a voxel and its z neighbour a texel (8- and
+16-bit integers), so that one ``textureGather`` returns a cell's eight. Every layout interpolates the same corners with the same
 arithmetic, so every pass must give bit-identical results in all of them: that is what these
 tests state.
 """
@@ -12,7 +13,7 @@ import numpy as np
 import pytest
 
 import vdtf
-from vdtf.gl.textures import DATA_LAYOUTS, cell_corners
+from vdtf.gl.textures import DATA_LAYOUTS, PAIR_FORMATS, cell_corners, z_pairs
 
 TF = vdtf.GaussianMixture([0.3, 0.6, 0.85], [0.05, 0.04, 0.06], [0.3, 0.6, 0.9])
 
@@ -29,6 +30,30 @@ def test_cell_corners_are_the_face_corners_with_the_edge_repeated():
                 i1, j1 = min(i + 1, nx - 1), min(j + 1, ny - 1)
                 expect = [data[k, j, i], data[k, j, i1], data[k, j1, i], data[k, j1, i1]]
                 assert out[k, j, i].tolist() == expect, (k, j, i)
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.int8, np.uint16, np.int16])
+def test_z_pairs_hold_a_voxel_and_its_z_neighbour(dtype):
+    info = np.iinfo(dtype)
+    rng = np.random.default_rng(5)
+    data = rng.integers(info.min, info.max, size=(4, 3, 2), dtype=dtype, endpoint=True)
+    data[0, 0, 0], data[1, 0, 0] = info.min, info.max          # both ends of the range
+    out = z_pairs(data)
+    wide, _, bits = PAIR_FORMATS[np.dtype(dtype)]
+    assert out.shape == data.shape and out.dtype == wide and bits == 8 * data.itemsize
+    lo = (out & ((1 << bits) - 1)).astype(np.int64)
+    hi = (out >> bits).astype(np.int64)
+    if info.min < 0:                                           # two's complement halves
+        lo = np.where(lo >= 1 << (bits - 1), lo - (1 << bits), lo)
+        hi = np.where(hi >= 1 << (bits - 1), hi - (1 << bits), hi)
+    nxt = np.concatenate([data[1:], data[-1:]]).astype(np.int64)  # the last slice repeats
+    np.testing.assert_array_equal(lo, data.astype(np.int64))
+    np.testing.assert_array_equal(hi, nxt)
+
+
+def test_z_pairs_refuse_data_without_a_pair_format():
+    with pytest.raises(TypeError, match="float32"):
+        z_pairs(np.zeros((2, 2, 2), np.float32))
 
 
 def _volumes():
@@ -59,7 +84,7 @@ def _volumes():
 def test_cell_gather_and_voxel_layouts_agree_bit_for_bit(gl_context, name, vol):
     cam = vdtf.Camera.orbit(35, 25, size=(20, 18))
     out = {}
-    for layout in ("cell", "voxel", "gather"):
+    for layout in ("cell", "voxel", "gather", "pair"):
         with vdtf.Renderer(context=gl_context, data_layout=layout) as r:
             res = {}
             for interp in ("linear", "nearest"):
@@ -79,10 +104,12 @@ def test_cell_gather_and_voxel_layouts_agree_bit_for_bit(gl_context, name, vol):
             out[layout] = res
             assert r._textures.cell == (layout == "cell")
             # uint8 data packs all eight corners of a cell in one texel, other data a face's four
-            expect = {"voxel": 0, "gather": 3,
+            # 8- and 16-bit integers go up in pairs, other data (as uploaded) in the gather layout
+            paired = vol.data.dtype in PAIR_FORMATS
+            expect = {"voxel": 0, "gather": 3, "pair": 4 if paired else 3,
                       "cell": 2 if vol.data.dtype == np.uint8 else 1}[layout]
             assert r._textures.cell_layout == expect
-    for layout in ("cell", "gather"):
+    for layout in ("cell", "gather", "pair"):
         for key, value in out[layout].items():
             np.testing.assert_array_equal(value, out["voxel"][key],
                                           err_msg=f"{name}: {layout} {key}")
@@ -115,20 +142,33 @@ def test_uint8_cells_take_eight_times_the_voxels(gl_context):
         assert r._textures.cell_layout == 2 and r._textures.nbytes == 8 * 120
     with vdtf.Renderer(context=gl_context, memory_budget=4 * 8 * 120 - 1) as r:
         r.render(vol, TF, cam, bins=16, slices=8)
-        assert r._textures.cell_layout == 3 and r._textures.nbytes == 120
+        assert r._textures.cell_layout == 4 and r._textures.nbytes == 2 * 120   # pairs
+
+
+def test_auto_takes_pairs_only_where_they_take_half_the_budget(gl_context):
+    # beyond the cells (here: a budget too small for them), pairs of 8- and 16-bit integers
+    # take twice the voxels' memory; below half the budget, the gather layout
+    vol = next(v for n, v in _volumes() if n == "int16")         # 14x12x10, 3360 bytes
+    cam = vdtf.Camera.orbit(35, 25, size=(8, 8))
+    with vdtf.Renderer(context=gl_context, memory_budget=4 * 3360) as r:
+        r.render(vol, TF, cam, bins=16, slices=8)
+        assert r._textures.cell_layout == 4 and r._textures.nbytes == 2 * 3360
+    with vdtf.Renderer(context=gl_context, memory_budget=4 * 3360 - 1) as r:
+        r.render(vol, TF, cam, bins=16, slices=8)
+        assert r._textures.cell_layout == 3 and r._textures.nbytes == 3360
 
 
 def test_auto_takes_the_gather_layout_once_cells_outgrow_the_caches():
     # decided from the bytes alone: 32 MiB of cells is the most "auto" takes
     from vdtf.gl.textures import (CELL8_MAX_BYTES, CELL_AUTO_MAX_BYTES, cell_factor,
-                                  takes_cells, texel_layout)
+                                  takes_cells, takes_pairs, texel_layout)
 
     assert CELL_AUTO_MAX_BYTES == 32 * 2**20 and CELL8_MAX_BYTES == 64 * 2**20
     # the tooth (103x94x161 uint8) packs eight corners a texel, a 256³ CT four, float data four
     assert cell_factor(np.uint8, 103 * 94 * 161) == 8
     assert cell_factor(np.uint8, 256**3) == 4 and cell_factor(np.float32, 4 * 8**3) == 4
     assert 8 * 103 * 94 * 161 <= CELL_AUTO_MAX_BYTES   # the tooth's 12 MiB: cells
-    assert 4 * 256**3 > CELL_AUTO_MAX_BYTES            # the foot's 64 MiB: gather
+    assert 4 * 256**3 > CELL_AUTO_MAX_BYTES            # the foot's 64 MiB: pairs
     assert takes_cells("auto", np.uint8, 103 * 94 * 161)
     assert not takes_cells("auto", np.uint8, 256**3)
     assert takes_cells("auto", np.uint8, 128**3, budget=4 * 8 * 128**3)
@@ -137,10 +177,18 @@ def test_auto_takes_the_gather_layout_once_cells_outgrow_the_caches():
     assert not takes_cells("gather", np.uint8, 8)
     # the texel layout each data_layout gives
     assert texel_layout("auto", np.uint8, (161, 94, 103)) == "cell8"
-    assert texel_layout("auto", np.uint8, (256, 256, 256)) == "gather"
+    assert texel_layout("auto", np.uint8, (256, 256, 256)) == "pair"
+    assert texel_layout("auto", np.int16, (256, 256, 256)) == "pair"
+    assert texel_layout("auto", np.uint8, (256,) * 3, budget=4 * 256**3) == "pair"
+    assert texel_layout("auto", np.uint8, (256,) * 3, budget=4 * 256**3 - 1) == "gather"
+    assert texel_layout("pair", np.uint8, (256,) * 3, budget=256**3) == "pair"   # as asked
+    assert texel_layout("pair", np.uint32, (8, 8, 8)) == "gather"       # no 64-bit pairs
+    assert texel_layout("pair", np.uint8, (2049, 8, 8), max_layers=2048) == "voxel"
+    assert takes_pairs("auto", np.int8, 8) and not takes_pairs("gather", np.int8, 8)
+    assert not takes_pairs("cell", np.uint8, 8) and not takes_pairs("auto", np.float32, 32)
     assert texel_layout("auto", np.uint16, (64, 64, 64)) == "cell4"     # 4 MiB of cells
     assert texel_layout("auto", np.float32, (128, 128, 128)) == "cell4"   # 32 MiB of cells
-    assert texel_layout("auto", np.float32, (160, 160, 160)) == "gather"  # 62.5 MiB
+    assert texel_layout("auto", np.float32, (160, 160, 160)) == "gather"  # 62.5 MiB, no pairs
     assert texel_layout("cell", np.uint8, (256, 256, 256)) == "cell4"
     assert texel_layout("voxel", np.uint8, (8, 8, 8)) == "voxel"
     assert texel_layout("gather", np.uint8, (8, 8, 8)) == "gather"
@@ -185,7 +233,7 @@ def test_a_reupload_keeps_the_layout_and_the_layer_limit(gl_context):
 
 
 def test_data_layout_is_checked(gl_context):
-    assert DATA_LAYOUTS == ("auto", "cell", "voxel", "gather")
+    assert DATA_LAYOUTS == ("auto", "cell", "voxel", "gather", "pair")
     for bad, exc in (("cells", ValueError), (None, TypeError), (4, TypeError)):
         with pytest.raises(exc, match="data_layout"):
             vdtf.Renderer(context=gl_context, data_layout=bad)
@@ -217,11 +265,11 @@ def test_2d_passes_agree_in_every_layout(gl_context):
     vol = next(v for n, v in _volumes() if n == "uint8")
     cam = vdtf.Camera.orbit(35, 25, size=(20, 18))
     out = {}
-    for layout in ("cell", "voxel", "gather"):
+    for layout in ("cell", "voxel", "gather", "pair"):
         with vdtf.Renderer(context=gl_context, data_layout=layout) as r:
             out[layout] = (r.visibility_histogram_2d(vol, tf2, cam, bins=(16, 8), slices=24).values,
                            r.render_2d(vol, tf2, cam, bins=(16, 8), slices=24))
-    for layout in ("cell", "gather"):
+    for layout in ("cell", "gather", "pair"):
         for a, b in zip(out[layout], out["voxel"]):
             np.testing.assert_array_equal(a, b, err_msg=layout)
     assert out["voxel"][0].sum() > 0

@@ -507,8 +507,11 @@ def test_two_voxel_thick_volume(renderer):
 
 
 def test_512_cubed_uint8(renderer):
-    # 128 MiB of uint8 goes up as a one-byte texture and gives one histogram (upload and all
-    # in about a second on llvmpipe); the reference on the same 48² view agrees.
+    # 128 MiB of uint8 goes up in its own bytes, a voxel and its z neighbour a 16-bit texel
+    # (the pair layout of "auto": 256 MiB, where that is within half the default budget; one
+    # byte a texel, the gather layout, where it is not), and gives one
+    # histogram (upload and all in about a second on llvmpipe); the reference on the same 48²
+    # view agrees.
     n = 512
     i = np.arange(n, dtype=np.uint8)
     data = np.empty((n, n, n), np.uint8)
@@ -519,7 +522,9 @@ def test_512_cubed_uint8(renderer):
     tf = vdtf.GaussianMixture([0.3, 0.7], [0.1, 0.1], [0.05, 0.1])
     cam = vdtf.Camera.orbit(30, 20, size=(48, 48))
     expected = agree(renderer, vol, tf, cam, bins=64, slices=128, methods=("compute",))
-    assert renderer._volume_tex.dtype == "u1"
+    paired = renderer._textures.budget >= 4 * data.nbytes       # pairs within half of it
+    assert renderer._textures.texels == ("pair" if paired else "gather")
+    assert renderer._volume_tex.dtype == ("u2" if paired else "u1")
     assert expected.total > 100
 
 

@@ -84,18 +84,21 @@ class Renderer:
         the size, the budget and these keywords; ``"downsample"`` uploads every ``f``-th voxel
         (the smallest ``f`` that fits) with a :class:`vdtf.gl.textures.DownsampledWarning`,
         and ``vh.info["downsampled"]`` gives the dims that were drawn.
-    data_layout : {"auto", "cell", "voxel", "gather"}
+    data_layout : {"auto", "cell", "voxel", "gather", "pair"}
         How the data texture holds the values: ``"cell"`` a cell's corners a texel, so the
         shader's trilinear interpolation takes one fetch instead of eight for uint8 data up to
         64 MiB of cells (all eight corners, eight times the memory) and two otherwise (a face's
         four, four times the memory); ``"gather"`` one value a texel of a 2-D array texture (a
-        layer a z slice), two ``textureGather`` a sample at the voxels' memory; ``"voxel"`` one
-        value a texel of a 3-D texture, eight fetches. ``"auto"`` (default) takes cells where
-        they take at most a quarter of ``memory_budget`` and 32 MiB
+        layer a z slice), two ``textureGather`` a sample at the voxels' memory; ``"pair"`` the
+        same with a voxel and its z neighbour a texel, one ``textureGather`` a sample at twice
+        the voxels' memory (8- and 16-bit integer data; other data take ``"gather"``);
+        ``"voxel"`` one value a texel of a 3-D texture, eight fetches. ``"auto"`` (default)
+        takes cells where they take at most a quarter of ``memory_budget`` and 32 MiB
         (:data:`vdtf.gl.textures.CELL_AUTO_MAX_BYTES`: while they stay in the caches they are
-        the fastest), and ``"gather"`` beyond (a render past the caches is bound by the
-        texture's memory traffic). All give bit-identical results
-        (:func:`vdtf.gl.textures.cell_corners`, :func:`vdtf.gl.textures.texel_layout`).
+        the fastest), and beyond pairs where they take at most half of ``memory_budget``, else
+        ``"gather"`` (a render past the caches is bound by the texture's memory traffic). All
+        give bit-identical results (:func:`vdtf.gl.textures.cell_corners`,
+        :func:`vdtf.gl.textures.z_pairs`, :func:`vdtf.gl.textures.texel_layout`).
 
     Attributes
     ----------
@@ -344,7 +347,7 @@ class Renderer:
         defines = dict(DATA_KIND=tex.kind, INTERP_LINEAR=int(interpolation == "linear"),
                        HAS_NONFINITE=int(bool(volume.has_nonfinite) and tex.kind == 0),
                        SHADING=0, HW_FILTER=0, REGION_MASK=int(masked),
-                       CELL_LAYOUT=tex.cell_layout)
+                       CELL_LAYOUT=tex.cell_layout, PAIR_BITS=tex.pair_bits)
         return prep, tex, defines
 
     def _skip_flags(self, prep, tex, skip_threshold):

@@ -29,7 +29,7 @@ __all__ = ["VolumeTextures", "TEX_FORMAT", "FILTER_FORMAT", "rebase_on_upload",
            "texture_bytes", "downsample", "check_memory_budget", "check_on_large",
            "DATA_LAYOUTS", "check_data_layout", "cell_corners", "cell_corners_8", "cell_factor",
            "CELL_AUTO_MAX_BYTES", "CELL8_MAX_BYTES", "CELL_LAYOUTS", "takes_cells",
-           "texel_layout"]
+           "texel_layout", "PAIR_FORMATS", "takes_pairs", "z_pairs"]
 
 #: What a renderer does with a volume over its memory budget or texture limit.
 ON_LARGE = ("error", "downsample")
@@ -39,13 +39,24 @@ ON_LARGE = ("error", "downsample")
 #: data up to :data:`CELL8_MAX_BYTES`, packed in an RG32UI texel, eight times the memory; the
 #: four of a cell's face otherwise, four times the memory), ``"gather"`` (one value a texel in a
 #: 2-D array texture, a layer a z slice, whose ``textureGather`` returns a cell face's four
-#: corners: two fetches at the voxel layout's memory), ``"voxel"`` (one value a texel of a 3-D
-#: texture, eight fetches), ``"auto"`` (cells where they stay small,
-#: :data:`CELL_AUTO_MAX_BYTES`, else ``"gather"``).
-DATA_LAYOUTS = ("auto", "cell", "voxel", "gather")
+#: corners: two fetches at the voxel layout's memory), ``"pair"`` (as ``"gather"``, but a texel
+#: holds a voxel and its z neighbour, so that one ``textureGather`` returns all eight corners
+#: of a cell, at twice the memory: 8- and 16-bit integer data, :data:`PAIR_FORMATS`; other
+#: data take ``"gather"``), ``"voxel"`` (one value a texel of a 3-D texture, eight fetches),
+#: ``"auto"`` (cells where they stay small, :data:`CELL_AUTO_MAX_BYTES`, else pairs where
+#: :func:`takes_pairs` says so, else ``"gather"``).
+DATA_LAYOUTS = ("auto", "cell", "voxel", "gather", "pair")
 
 #: ``CELL_LAYOUT`` of ``common.glsl`` for each texel layout.
-CELL_LAYOUTS = {"voxel": 0, "cell4": 1, "cell8": 2, "gather": 3}
+CELL_LAYOUTS = {"voxel": 0, "cell4": 1, "cell8": 2, "gather": 3, "pair": 4}
+
+#: The ``"pair"`` layout's texel for each data type: (unsigned numpy dtype of a pair, moderngl
+#: dtype, ``PAIR_BITS`` of ``common.glsl``). A voxel's bits fill the low half, its z
+#: neighbour's the high half (signed data as two's complement, sign-extended in the shader).
+PAIR_FORMATS = {
+    np.dtype(np.uint8): (np.uint16, "u2", 8), np.dtype(np.int8): (np.uint16, "u2", 8),
+    np.dtype(np.uint16): (np.uint32, "u4", 16), np.dtype(np.int16): (np.uint32, "u4", 16),
+}
 
 #: ``data_layout="auto"`` takes cells only up to this many bytes of cell texture, and only within
 #: a quarter of the memory budget; beyond, the ``"gather"`` layout. A render is bound by the
@@ -207,15 +218,18 @@ def texel_layout(layout, dtype, shape, budget=None, max_layers=None):
     (a key of :data:`CELL_LAYOUTS`) for ``data_layout=layout``.
 
     ``"cell"`` gives ``"cell8"`` or ``"cell4"`` (:func:`cell_factor`); ``"auto"`` the cells
-    where :func:`takes_cells` says so and ``"gather"`` otherwise. ``"gather"`` needs a layer a z
-    slice: with more slices than ``max_layers`` (the driver's ``GL_MAX_ARRAY_TEXTURE_LAYERS``)
-    it falls back to ``"voxel"``, the same memory.
+    where :func:`takes_cells` says so, else ``"pair"`` where :func:`takes_pairs` says so, else
+    ``"gather"``; ``"pair"`` for data without a pair format gives ``"gather"``. ``"gather"`` and
+    ``"pair"`` need a layer a z slice: with more slices than ``max_layers`` (the driver's
+    ``GL_MAX_ARRAY_TEXTURE_LAYERS``) they fall back to ``"voxel"``.
 
     Examples
     --------
     >>> import numpy as np
     >>> texel_layout("auto", np.uint8, (64, 64, 64)), texel_layout("auto", np.uint8, (256,) * 3)
-    ('cell8', 'gather')
+    ('cell8', 'pair')
+    >>> texel_layout("auto", np.float32, (256,) * 3), texel_layout("pair", np.float32, (8,) * 3)
+    ('gather', 'gather')
     >>> texel_layout("cell", np.float32, (64, 64, 64)), texel_layout("voxel", np.uint8, (8,) * 3)
     ('cell4', 'voxel')
     >>> texel_layout("gather", np.uint8, (4096, 64, 64), max_layers=2048)
@@ -227,7 +241,55 @@ def texel_layout(layout, dtype, shape, budget=None, max_layers=None):
         return "cell8" if cell_factor(dtype, nbytes) == 8 else "cell4"
     if layout == "voxel" or (max_layers is not None and int(shape[0]) > int(max_layers)):
         return "voxel"
-    return "gather"
+    return "pair" if takes_pairs(layout, dtype, nbytes, budget) else "gather"
+
+
+def takes_pairs(layout, dtype, nbytes, budget=None):
+    """Whether a data texture of ``nbytes`` of ``dtype``, not in cells, goes up in the
+    ``"pair"`` layout: for 8- and 16-bit integer data (:data:`PAIR_FORMATS`), with
+    ``layout="pair"`` always and with ``"auto"`` where the pairs (twice ``nbytes``) take at most
+    half of ``budget`` (``None``: no budget). One ``textureGather`` a trilinear sample instead
+    of two: on llvmpipe 0.68-0.81× the render time of the ``"gather"`` layout on the foot
+    (256³ uint8), the same images (docs/benchmarks.md).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> takes_pairs("auto", np.uint8, 256**3), takes_pairs("auto", np.float32, 4 * 256**3)
+    (True, False)
+    >>> takes_pairs("auto", np.int16, 2 * 256**3, budget=2**26), takes_pairs("gather", np.uint8, 8)
+    (False, False)
+    """
+    layout = check_data_layout(layout)
+    if layout not in ("auto", "pair") or np.dtype(dtype) not in PAIR_FORMATS:
+        return False
+    return layout == "pair" or budget is None or 4 * int(nbytes) <= budget
+
+
+def z_pairs(data):
+    """The ``"pair"`` layout of 8- or 16-bit integer ``data`` (``(nz, ny, nx)``): an array of
+    the same shape and twice the bits whose texel ``(k, j, i)`` holds the bits of
+    ``v(i, j, k)`` in its low half and those of ``v(i, j, k + 1)`` in its high half (the last
+    slice repeats: trilinear interpolation never weights it, common.glsl clamps the cell index
+    to ``n − 2``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> z_pairs(np.array([1, 2, 3], dtype=np.uint8).reshape(3, 1, 1)).ravel().tolist()
+    [513, 770, 771]
+    >>> hex(int(z_pairs(np.array([-1, 1], dtype=np.int16).reshape(2, 1, 1))[0, 0, 0]))
+    '0x1ffff'
+    """
+    data = np.asarray(data)
+    if data.dtype not in PAIR_FORMATS:
+        raise TypeError(f"the pair layout takes 8- or 16-bit integer data, not {data.dtype}")
+    wide, _, bits = PAIR_FORMATS[data.dtype]
+    raw = data.view(np.dtype(f"u{data.dtype.itemsize}")).astype(wide)
+    out = raw.copy()
+    out[:-1] |= raw[1:] << wide(bits)
+    out[-1:] |= raw[-1:] << wide(bits)
+    return out
 
 
 def cell_corners(data):
@@ -406,11 +468,13 @@ class VolumeTextures:
         Where the budget comes from, for messages.
     max_layers : int, optional
         The driver's 2-D array texture limit (``GL_MAX_ARRAY_TEXTURE_LAYERS``): a deeper volume
-        cannot take the ``"gather"`` layout (:func:`texel_layout`); ``None``: no limit.
-    layout : {"auto", "cell", "voxel", "gather"}
+        cannot take the ``"gather"`` or ``"pair"`` layouts (:func:`texel_layout`); ``None``: no
+        limit.
+    layout : {"auto", "cell", "voxel", "gather", "pair"}
         The data texture's layout (:data:`DATA_LAYOUTS`, :func:`texel_layout`); ``"auto"``:
         cells where the cell texture is at most :data:`CELL_AUTO_MAX_BYTES` and a quarter of
-        the budget, else ``"gather"``.
+        the budget, else pairs (8- and 16-bit integers, within half the budget), else
+        ``"gather"``.
 
     Attributes
     ----------
@@ -418,7 +482,8 @@ class VolumeTextures:
         The values in the data's own dtype (uint8 stays one byte a voxel), or float32
         ``(v − lo)·2^k`` where :func:`rebase_on_upload` says so; in the cell layout four of them
         a texel (:func:`cell_corners`); in the ``"gather"`` layout a 2-D array texture, a layer
-        a z slice.
+        a z slice; in the ``"pair"`` layout the same with a voxel and its z neighbour a texel
+        (:func:`z_pairs`).
     cell : bool
         Whether ``data`` has the cell layout.
     texels : str
@@ -427,9 +492,12 @@ class VolumeTextures:
     cell_layout : int
         ``CELL_LAYOUT`` of ``common.glsl`` for ``texels`` (:data:`CELL_LAYOUTS`): 0 voxels, 1 a
         face's four corners a texel, 2 all eight corners of a uint8 cell in an RG32UI texel, 3
-        voxels in a 2-D array texture read by ``textureGather``.
+        voxels in a 2-D array texture read by ``textureGather``, 4 the same with z pairs.
     kind : int
         ``DATA_KIND`` of ``common.glsl`` (0 float, 1 unsigned, 2 signed integers).
+    pair_bits : int
+        ``PAIR_BITS`` of ``common.glsl``: the bits of a voxel in a pair texel (8 or 16; 0
+        outside the ``"pair"`` layout).
     value_range : tuple of float
         The ``(lo, hi)`` the shaders normalize with (the volume's, or the rebased one).
     gradient : moderngl.Texture3D or None
@@ -508,13 +576,17 @@ class VolumeTextures:
         elif texels == "cell4":
             tex = self._texture((nx, ny, nz), 4, cell_corners(data), fmt[0],
                                 f"{what} (cell layout)")
+        elif texels == "pair":
+            tex = self._texture((nx, ny, nz), 1, z_pairs(data), PAIR_FORMATS[data.dtype][1],
+                                f"{what} (pair layout)", array=True)
         else:
             tex = self._texture((nx, ny, nz), 1, data, fmt[0], what,
                                 array=texels == "gather")
         self.texels = texels
+        self.pair_bits = PAIR_FORMATS[data.dtype][2] if texels == "pair" else 0
         tex.filter = (_NEAREST, _NEAREST)
         tex.repeat_x = tex.repeat_y = False
-        if texels != "gather":  # a 2-D array has no third wrap mode (layers are clamped)
+        if texels not in ("gather", "pair"):  # a 2-D array has no third wrap mode (layers clamp)
             tex.repeat_z = False
         self.data = tex
         self.kind = fmt[1]
