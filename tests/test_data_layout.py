@@ -273,3 +273,40 @@ def test_2d_passes_agree_in_every_layout(gl_context):
         for a, b in zip(out[layout], out["voxel"]):
             np.testing.assert_array_equal(a, b, err_msg=layout)
     assert out["voxel"][0].sum() > 0
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.int8, np.uint16, np.int16])
+def test_pairs_decode_the_ends_of_the_integer_range(gl_context, dtype):
+    # the shader takes a voxel's bits from the low half of a pair texel and its z neighbour's
+    # from the high half, sign-extending signed data: the ends of the range (-128, 127, 0,
+    # 65535, -32768 ...) next to each other in z must come out as the voxel layout's values,
+    # in the passes that read the data texture (skipping and the texture filter included)
+    info = np.iinfo(dtype)
+    rng = np.random.default_rng(11)
+    data = rng.integers(info.min, info.max, size=(12, 10, 9), dtype=dtype, endpoint=True)
+    data[::2, 3:7, 2:6] = info.min                     # the ends, alternating along z
+    data[1::2, 3:7, 2:6] = info.max
+    vol = vdtf.Volume(data)
+    tf = vdtf.GaussianMixture([0.02, 0.5, 0.98], [0.05, 0.2, 0.05], [0.6, 0.05, 0.8])
+    cam = vdtf.Camera.orbit(25, 30, size=(18, 16))
+    out = {}
+    for layout in ("voxel", "pair"):
+        with vdtf.Renderer(context=gl_context, data_layout=layout) as r:
+            kw = dict(bins=64, slices=20)
+            out[layout] = [
+                r.visibility_histogram(vol, tf, cam, method="compute", **kw).values,
+                r.visibility_histogram(vol, tf, cam, method="compute", skip_threshold=1e-3,
+                                       **kw).values,
+                r.render(vol, tf, cam, **kw),
+                r.render(vol, tf, cam, filtering="texture", **kw),
+                r.render(vol, tf, cam, interpolation="nearest", **kw),
+                r.visibility_histogram(vol, tf, cam, method="compute", interpolation="nearest",
+                                       **kw).values,
+            ]
+            assert r._textures.texels == layout
+    for a, b in zip(out["pair"], out["voxel"]):
+        np.testing.assert_array_equal(a, b)
+    # both ends are seen: with nearest interpolation the lowest and highest bins, where only
+    # values within 1/64 of the ends fall, hold visibility
+    vh = out["voxel"][-1]
+    assert vh[0] > 0 and vh[-1] > 0
