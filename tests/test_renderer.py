@@ -178,13 +178,17 @@ def test_texture_dtype_follows_data(gl_context):
     cam = vdtf.Camera.orbit(size=(4, 4))
     # one value a texel in the data's own type; in the cell layout (the default where it fits)
     # four of them, or a uint8 cell's eight corners packed in two 32-bit words
-    for layout in ("voxel", "cell", "gather"):
+    # in the pair layout a voxel and its z neighbour, twice the bits, unsigned (floats: gather)
+    for layout in ("voxel", "cell", "gather", "pair"):
         with vdtf.Renderer(context=gl_context, data_layout=layout) as r:
             for dtype, nbytes in [(np.uint8, 1), (np.uint16, 2), (np.int16, 2), (np.float32, 4)]:
                 vol = vdtf.Volume(np.arange(64, dtype=dtype).reshape(4, 4, 4))
                 r.visibility_histogram(vol, TF, cam, bins=8, slices=4)
                 tex = r._volume_tex
-                if layout == "gather":   # a 2-D array texture, a layer a z slice
+                if layout == "pair" and dtype != np.float32:
+                    assert tex.dtype == f"u{2 * nbytes}" and tex.components == 1
+                    assert (tex.width, tex.height, tex.layers) == (4, 4, 4)
+                elif layout in ("gather", "pair"):   # a 2-D array texture, a layer a z slice
                     assert tex.dtype[-1] == str(nbytes) and tex.components == 1
                     assert (tex.width, tex.height, tex.layers) == (4, 4, 4)
                 elif layout == "voxel":
