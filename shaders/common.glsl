@@ -71,6 +71,7 @@ ivec3 c_dims;
 float c_ds, c_ds_over_u, c_span, c_min_transmittance;
 int c_slices, c_bins;
 vec2 c_range;
+vec2 c_inv_dims;  // 1 / (nx, ny): gather4 and gather_pair's texture coordinates
 #if REGION_MASK
 layout(binding = UNIT_REGION) uniform usampler2D u_region;  // (W x H) R8UI, GL rows: 0 = left out
 #endif
@@ -261,7 +262,7 @@ float fetch(ivec3 i) {
 // The eight corners of the cell at (i, j, k), the faces z = k (q0) and z = k + 1 (q1) in
 // fetch4's order, by one textureGather of layer k (the footprint as in gather4 below).
 void gather_pair(ivec3 i, out vec4 q0, out vec4 q1) {
-    vec2 uv = (vec2(i.xy) + 1.0) / vec2(c_dims.xy);
+    vec2 uv = (vec2(i.xy) + 1.0) * c_inv_dims;
     uvec4 t = textureGather(u_volume, vec3(uv, float(i.z)), 0).wzxy;
     q0 = pair_lo(t) - c_range.x;
     q1 = pair_hi(t) - c_range.x;
@@ -278,10 +279,11 @@ float fetch(ivec3 i) {
 // The corners of the face z = k of the cell at (i, j, k) in fetch4's order, v(i, j, k),
 // v(i+1, j, k), v(i, j+1, k), v(i+1, j+1, k), by one textureGather of layer k. The gather
 // returns its 2x2 footprint as (i, j+1), (i+1, j+1), (i+1, j), (i, j); the point (i + 1, j + 1)
-// / (nx, ny) lies half a texel inside that footprint, so float rounding cannot move it, and the
-// layer index is exact.
+// / (nx, ny) lies half a texel inside that footprint, so float rounding cannot move it (it is
+// taken as the product with 1 / (nx, ny), within an ulp of the quotient: two divisions a sample
+// cost 7-16 % of the foot's render on llvmpipe), and the layer index is exact.
 vec4 gather4(ivec3 i) {
-    vec2 uv = (vec2(i.xy) + 1.0) / vec2(c_dims.xy);
+    vec2 uv = (vec2(i.xy) + 1.0) * c_inv_dims;
     vec4 v = vec4(textureGather(u_volume, vec3(uv, float(i.z)), 0).wzxy);
 #if HAS_NONFINITE
     v = mix(v, mix(vec4(c_range.x), vec4(c_range.y), greaterThan(v, vec4(0.0))), isinf(v));
@@ -724,6 +726,7 @@ void load_uniforms() {
     c_slices = u_slices + u_zero;
     c_bins = u_bins + u_zero;
     c_range = u_range + zero;
+    c_inv_dims = 1.0 / vec2(c_dims.xy);
 #ifdef SKIP
     c_brick_dims = u_brick_dims + u_zero;
 #endif

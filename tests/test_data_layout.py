@@ -310,3 +310,28 @@ def test_pairs_decode_the_ends_of_the_integer_range(gl_context, dtype):
     # values within 1/64 of the ends fall, hold visibility
     vh = out["voxel"][-1]
     assert vh[0] > 0 and vh[-1] > 0
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.float32])
+def test_wide_volumes_gather_the_same_texels(gl_context, dtype):
+    # gather4 and gather_pair aim at (i + 1) / n, taken as a product with 1 / n: within an ulp
+    # of the quotient, half a texel inside the footprint even for thousands of texels a row,
+    # so every sample reads the voxel layout's corners (pairs for uint8, gather for float32)
+    rng = np.random.default_rng(13)
+    data = rng.integers(0, 255, size=(4, 6, 2047)).astype(dtype)   # the 3-D limit: 2048
+    vol = vdtf.Volume(data)
+    c = vol.center
+    # a slightly oblique orthographic view along y, a pixel a voxel across the 2047 of x
+    cam = vdtf.Camera.look_at(c + np.array([40.0, -400.0, 30.0]), c, up=(0, 0, 1),
+                              projection="orthographic", height=8.0, size=(2048, 8))
+    out = {}
+    for layout in ("voxel", "pair"):
+        with vdtf.Renderer(context=gl_context, data_layout=layout) as r:
+            kw = dict(bins=64, slices=16)
+            out[layout] = (r.visibility_histogram(vol, TF, cam, method="compute", **kw).values,
+                           r.render(vol, TF, cam, **kw))
+            assert r._textures.cell_layout == {"voxel": 0, "pair": 4 if dtype == np.uint8
+                                               else 3}[layout]
+    for a, b in zip(out["pair"], out["voxel"]):
+        np.testing.assert_array_equal(a, b)
+    assert out["voxel"][0].sum() > 0
