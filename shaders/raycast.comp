@@ -171,7 +171,8 @@ void main() {
         for (int k = int(fwd.y); k >= kr.x; --k) {
             int b;
             vec3 pos;
-            if (!classify(r, depth_of_slice(k), b, pos)) continue;
+            // a sample outside the box is left out by an if, not a continue (see the forward loop)
+            if (classify(r, depth_of_slice(k), b, pos)) {
             float ratio = r.ratio;
 #endif
             float e = optical_depth(b, ratio);
@@ -186,6 +187,9 @@ void main() {
             if (g != 0.0) atomicAdd(s_grad[b], g);
 #else
             if (g != 0.0) atomicAdd(g_grad[b], g);
+#endif
+#ifndef PREINT
+            }
 #endif
         }
 #ifdef PREINT
@@ -239,7 +243,10 @@ void main() {
         for (int k = kr.x; k <= kr.y; ++k) {
             int b;
             vec3 pos;
-            if (!classify(r, depth_of_slice(k), b, pos)) continue;
+            // a sample outside the box (or NaN) is left out by an if around the rest of the
+            // step, not by a continue: llvmpipe keeps a continue mask for a loop that has one,
+            // and the step took 0.86-0.97x the time without it (docs/benchmarks.md)
+            if (classify(r, depth_of_slice(k), b, pos)) {
 #ifdef COLOR
             vec4 rgbe = bin_rgbe(b, r.ratio);
             float e = rgbe.a;
@@ -302,6 +309,8 @@ void main() {
                 break;
             }
           }
+#else
+            }
 #endif
         }
 #if defined(PREINT) && defined(WEIGHTS)
