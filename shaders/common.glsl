@@ -72,6 +72,10 @@ float c_ds, c_ds_over_u, c_span, c_min_transmittance;
 int c_slices, c_bins;
 vec2 c_range;
 vec2 c_inv_dims;  // 1 / (nx, ny): gather4 and gather_pair's texture coordinates
+#ifdef HISTOGRAM
+uniform float u_fixed_scale;  // 2^(48 + k): k > 0 for faint volumes (compute_pass.fixed_shift)
+float c_fixed_scale;
+#endif
 #if REGION_MASK
 layout(binding = UNIT_REGION) uniform usampler2D u_region;  // (W x H) R8UI, GL rows: 0 = left out
 #endif
@@ -431,16 +435,23 @@ float optical_depth(int b, float ratio) {
 
 #ifdef COLOR
 // Image passes: (r, g, b, ext[b]) per bin, the extinction the same float32 as u_ext's
-// (vdtf.gl.common.use_color_table), so that one fetch gives a sample's colour and its optical
-// depth, bit for bit optical_depth()'s (a second table fetch cost 7-25 % of a render on
-// llvmpipe, docs/benchmarks.md).
+// (vdtf.gl.common.use_color_table).
 layout(binding = UNIT_COLORS) uniform sampler2D u_colors;
-
-vec4 bin_rgbe(int b, float ratio) {
-    vec4 t = texelFetch(u_colors, ivec2(b, 0), 0);
-    return vec4(t.rgb, t.a * ratio);
-}
 #endif
+
+// The optical depth of a sample of bin b, bit for bit optical_depth()'s, and in image passes
+// its colour (rgb) from the same fetch (a second table fetch cost 7-25 % of a render on
+// llvmpipe, docs/benchmarks.md); other passes get rgb = 0.
+float sample_depth(int b, float ratio, out vec3 rgb) {
+#ifdef COLOR
+    vec4 t = texelFetch(u_colors, ivec2(b, 0), 0);
+    rgb = t.rgb;
+    return t.a * ratio;
+#else
+    rgb = vec3(0.0);
+    return optical_depth(b, ratio);
+#endif
+}
 
 // 1 - exp(-e) without cancellation for small e (GLSL has no expm1): below 0.5 its Taylor
 // series to e^8 (relative error < 1e-7), above it 1 - exp(-e) loses at most a bit. (Three
@@ -727,6 +738,9 @@ void load_uniforms() {
     c_bins = u_bins + u_zero;
     c_range = u_range + zero;
     c_inv_dims = 1.0 / vec2(c_dims.xy);
+#ifdef HISTOGRAM
+    c_fixed_scale = u_fixed_scale + zero;
+#endif
 #ifdef SKIP
     c_brick_dims = u_brick_dims + u_zero;
 #endif

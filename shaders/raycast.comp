@@ -71,9 +71,6 @@ void global_add(int b, uint lo, uint hi) {
     }
 }
 
-uniform float u_fixed_scale;  // 2^(48 + k): k > 0 for faint volumes (see _fixed_shift)
-float c_fixed_scale;  // its copy (common.glsl's load_uniforms())
-
 void hist_add(int b, float c) {
     float x = c * c_fixed_scale;
     float xh = floor(x * (1.0 / 4294967296.0));
@@ -107,9 +104,6 @@ void integral_at(float x, out float hi, out float lo) {
 
 void main() {
     load_uniforms();
-#ifdef HISTOGRAM
-    c_fixed_scale = u_fixed_scale + float(u_zero);
-#endif
     uint lid = gl_LocalInvocationIndex;
 #if defined(HISTOGRAM) && defined(SHARED_HIST)
     for (uint b = lid; b < uint(BINS); b += WG_INVOCATIONS) { s_lo[b] = 0u; s_hi[b] = 0u; }
@@ -230,12 +224,6 @@ void main() {
             float ratio;
             vec3 pos;
             bool last = walk_piece(r, w, b, ratio, pos);
-#ifdef COLOR
-            vec4 rgbe = bin_rgbe(b, ratio);
-            float e = rgbe.a;
-#else
-            float e = optical_depth(b, ratio);
-#endif
 #else
 #ifdef SKIP
         kr = visible_slice_range(r, kr);
@@ -247,13 +235,10 @@ void main() {
             // step, not by a continue: llvmpipe keeps a continue mask for a loop that has one,
             // and the step took 0.86-0.97x the time without it (docs/benchmarks.md)
             if (classify(r, depth_of_slice(k), b, pos)) {
-#ifdef COLOR
-            vec4 rgbe = bin_rgbe(b, r.ratio);
-            float e = rgbe.a;
-#else
-            float e = optical_depth(b, r.ratio);
+            float ratio = r.ratio;
 #endif
-#endif
+            vec3 bin_rgb;
+            float e = sample_depth(b, ratio, bin_rgb);
             float c = composite(e, tau, tau_err, T);
             alpha += c;
 #ifdef HISTOGRAM
@@ -273,9 +258,9 @@ void main() {
 #endif
 #ifdef COLOR
 #if SHADING
-            rgb += c * shade(r, pos) * rgbe.rgb;
+            rgb += c * shade(r, pos) * bin_rgb;
 #else
-            rgb += c * rgbe.rgb;
+            rgb += c * bin_rgb;
 #endif
 #endif
 #ifdef WEIGHTS

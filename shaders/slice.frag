@@ -35,17 +35,15 @@ void main() {
         Ray r = make_ray(vec2(p) + 0.5);
         vec3 pos;
         if (classify(r, depth_of_slice(u_slice), b, pos)) {
+            vec3 bin_rgb;
+            c = composite(sample_depth(b, r.ratio, bin_rgb), tau, tau_err, T);
 #ifdef COLOR
-            vec4 rgbe = bin_rgbe(b, r.ratio);
-            c = composite(rgbe.a, tau, tau_err, T);
 #if SHADING
-            acc.rgb += c * shade(r, pos) * rgbe.rgb;
+            acc.rgb += c * shade(r, pos) * bin_rgb;
 #else
-            acc.rgb += c * rgbe.rgb;
+            acc.rgb += c * bin_rgb;
 #endif
             acc.a += c;
-#else
-            c = composite(optical_depth(b, r.ratio), tau, tau_err, T);
 #endif
         }
     }

@@ -32,7 +32,6 @@ def test_per_sample_code_reads_copies_not_uniforms(name):
     src = re.sub(r"void load_uniforms\(\) \{.*?\n\}", "", src, flags=re.S)
     code = "\n".join(line.split("//", 1)[0] for line in src.splitlines()
                      if not line.lstrip().startswith(("uniform ", "layout")))
-    code = re.sub(r"c_fixed_scale = u_fixed_scale \+ float\(u_zero\);", "", code)
     for u in ("u_dims", "u_range", "u_span", "u_bins", "u_ds", "u_min_transmittance",
               "u_slices", "u_brick_dims", "u_gbins", "u_vg_offset", "u_filter_scale",
               "u_substeps", "u_fixed_scale"):

@@ -82,7 +82,7 @@ def use_color_table(resources, prep, color):
     """Bind the colour table of an image pass: ``(r, g, b, ext[b])`` per bin.
 
     The fourth channel holds the same float32 extinction as the ``ext`` table, so that an image
-    pass takes a sample's colour and optical depth from one fetch (``bin_rgbe`` in the shaders)
+    pass takes a sample's colour and optical depth from one fetch (``sample_depth()`` in common.glsl)
     with the same arithmetic as ``optical_depth()``.
     """
     table = np.column_stack([np.asarray(color, dtype=np.float64), table_extinction(prep)])
