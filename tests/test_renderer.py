@@ -424,3 +424,16 @@ def test_slice_colour_path_composites_with_the_compensated_optical_depth(rendere
         rel = np.abs(img[..., 3] - expected[..., 3])[inside] / expected[..., 3][inside]
         assert rel.max() < 2e-6, method
         np.testing.assert_allclose(img[..., :3], expected[..., :3], rtol=2e-6, atol=1e-9)
+
+
+def test_image_passes_leave_the_extinction_table_out(gl_context):
+    # an image pass reads a bin's extinction from the colour table's fourth channel, so it
+    # uploads no separate extinction table; a histogram pass does
+    vol = vdtf.datasets.shells(12)
+    cam = vdtf.Camera.orbit(size=(8, 8))
+    with vdtf.Renderer(context=gl_context) as r:
+        for method in ("compute", "slices"):
+            r.render(vol, TF, cam, bins=16, slices=8, method=method)
+        assert {key[0] for key in r._res.tables} == {"colors"}
+        r.visibility_histogram(vol, TF, cam, bins=16, slices=8, method="compute")
+        assert "ext" in {key[0] for key in r._res.tables}

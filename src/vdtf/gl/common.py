@@ -57,7 +57,8 @@ def set_common_uniforms(prog, resources, textures, prep, *, min_transmittance=0.
         if name in prog:
             prog[name].value = value
     textures.data.use(TEXTURE_UNITS["volume"])
-    resources.table("ext", table_extinction(prep)).use(TEXTURE_UNITS["ext"])
+    if "u_ext" in prog:  # image passes read the extinction from the colour table instead
+        resources.table("ext", table_extinction(prep)).use(TEXTURE_UNITS["ext"])
     if prep.region is not None and prep.region.mask is not None:
         resources.mask(prep.region.mask[::-1]).use(TEXTURE_UNITS["region"])
     if textures.gradient is not None:
