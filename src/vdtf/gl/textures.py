@@ -555,6 +555,12 @@ class VolumeTextures:
         return self.texels in ("cell4", "cell8")
 
     @property
+    def pair_bits(self):
+        """``PAIR_BITS`` of ``common.glsl``: half the bits of a pair texel (0 outside the
+        ``"pair"`` layout)."""
+        return 4 * _TEXEL_BYTES[self.data.dtype] if self.texels == "pair" else 0
+
+    @property
     def cell_layout(self):
         """``CELL_LAYOUT`` of ``common.glsl`` for ``texels``."""
         return CELL_LAYOUTS[self.texels]
@@ -583,7 +589,6 @@ class VolumeTextures:
             tex = self._texture((nx, ny, nz), 1, data, fmt[0], what,
                                 array=texels == "gather")
         self.texels = texels
-        self.pair_bits = PAIR_FORMATS[data.dtype][2] if texels == "pair" else 0
         tex.filter = (_NEAREST, _NEAREST)
         tex.repeat_x = tex.repeat_y = False
         if texels not in ("gather", "pair"):  # a 2-D array has no third wrap mode (layers clamp)
