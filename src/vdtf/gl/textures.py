@@ -249,7 +249,7 @@ def takes_pairs(layout, dtype, nbytes, budget=None):
     ``"pair"`` layout: for 8- and 16-bit integer data (:data:`PAIR_FORMATS`), with
     ``layout="pair"`` always and with ``"auto"`` where the pairs (twice ``nbytes``) take at most
     half of ``budget`` (``None``: no budget). One ``textureGather`` a trilinear sample instead
-    of two: on llvmpipe 0.68-0.81× the render time of the ``"gather"`` layout on the foot
+    of two: on llvmpipe 0.67-0.91× the render time of the ``"gather"`` layout on the foot
     (256³ uint8), the same images (docs/benchmarks.md).
 
     Examples
