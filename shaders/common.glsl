@@ -8,6 +8,7 @@
 //   HAS_NONFINITE  replace +-inf voxels by the ends of the value range before interpolating
 //   SHADING        headlight shading of the colour from a gradient texture (image passes only)
 //   HW_FILTER      trilinear filtering by the texture unit (image passes only)
+//   FILTER_PAIRS   with HW_FILTER: the filtered copy holds z pairs in a 2-D array texture
 //   REGION_MASK    a pixel mask (R8UI) restricts the pixels inside u_region_box further
 //   TF2D           2D transfer function: bins are b * Ng + c over value x gradient magnitude
 //   CELL_LAYOUT    0 one value a texel; 1 a cell face's four corners (fetch4); 2 all eight
@@ -302,16 +303,29 @@ float lerp(float a, float b, float t) {
 }
 
 #if HW_FILTER
-// Image passes only (render(..., filtering="texture")): the texture unit's trilinear filter on
-// a normalized copy of the data. Faster on most hardware,
+// Image passes only (render(..., filtering="texture")): the texture unit's filter on a
+// normalized copy of the data. Faster on most hardware,
 // but its weights may have only 8 fractional bits, so histograms never use it.
+// FILTER_PAIRS: the copy holds a voxel and its z neighbour as two channels of a 2-D array
+// texture, a layer a z slice (vdtf.gl.textures.filter_pairs): one bilinear fetch gives the
+// sample's value on the two z faces of its cell, and the shader interpolates between them
+// with the exact path's z weight. Otherwise a 3-D texture and its trilinear filter.
+#if FILTER_PAIRS
+layout(binding = UNIT_FILTERED) uniform sampler2DArray u_filtered;
+#else
 layout(binding = UNIT_FILTERED) uniform sampler3D u_filtered;
+#endif
 uniform vec2 u_filter_scale;  // value = texel * scale.x + scale.y
 vec2 c_filter_scale;
 #endif
 
 float interpolate(vec3 c) {
-#if HW_FILTER
+#if HW_FILTER && FILTER_PAIRS
+    // the layer is a whole number, which the array texture takes as it is
+    float kz = min(floor(c.z), float(c_dims.z - 2));
+    vec2 faces = texture(u_filtered, vec3((c.xy + 0.5) * c_inv_dims, kz)).rg;
+    return lerp(faces.x, faces.y, c.z - kz) * c_filter_scale.x + (c_filter_scale.y - c_range.x);
+#elif HW_FILTER
     return texture(u_filtered, (c + 0.5) / vec3(c_dims)).r * c_filter_scale.x
            + (c_filter_scale.y - c_range.x);
 #elif INTERP_LINEAR && CELL_LAYOUT

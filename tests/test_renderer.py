@@ -393,6 +393,60 @@ def test_texture_filtering_is_close_to_the_exact_image(renderer, dtype):
         renderer.render(vol, tf, cam, filtering="bilinear")
 
 
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.int16, np.float32])
+def test_texture_filtering_in_z_pairs_takes_the_shaders_z_weight(renderer, dtype):
+    # the filtered copy holds z pairs: the texture unit filters x and y, the shader z with the
+    # exact path's weight. On a volume constant in x and y the bilinear weights only ever meet
+    # equal texels, so the image is the exact one up to float rounding (a 3-D copy's trilinear
+    # filter may weight z with 8 fractional bits: 3e-2 on llvmpipe's uint8 path)
+    profile = np.random.default_rng(3).integers(0, 256, 20).astype(np.float64)
+    if dtype in (np.uint16, np.int16):
+        profile = profile * 257 - (32768 if dtype == np.int16 else 0)
+    data = np.broadcast_to(profile.astype(dtype)[:, None, None], (20, 18, 16)).copy()
+    vol = vdtf.Volume(data)
+    tf = vdtf.GaussianMixture([0.3, 0.6], [0.15, 0.1], [0.3, 0.5])
+    cam = vdtf.Camera.orbit(30, 20, size=(24, 24))
+    kw = dict(slices=48, bins=64, colormap="viridis")
+    exact = renderer.render(vol, tf, cam, **kw)
+    fast = renderer.render(vol, tf, cam, filtering="texture", **kw)
+    assert renderer._textures.filter_pairs
+    assert exact[..., 3].max() > 0.3
+    np.testing.assert_allclose(fast, exact, rtol=0, atol=1e-5)
+
+
+def test_texture_filtering_takes_a_3d_copy_where_the_pairs_do_not_fit(gl_context):
+    # the pairs take twice the voxels' bytes; a budget one byte short of them gets the 3-D copy
+    # (the voxels' bytes), one short of that none: the shader interpolates
+    from vdtf.gl.textures import VolumeTextures
+
+    # (the volume and tolerance of test_texture_filtering_is_close_to_the_exact_image)
+    vol = vdtf.datasets.noise((24, 24, 24), seed=4, smoothness=3.0, dtype=np.uint8)
+    tf = vdtf.GaussianMixture([0.3, 0.6], [0.15, 0.1], [0.3, 0.5])
+    cam = vdtf.Camera.orbit(30, 20, size=(24, 24))
+    kw = dict(slices=48, bins=64, colormap="viridis")
+    n = 24**3
+    images = {}
+    for budget, pairs, nbytes in ((3 * n, True, 3 * n), (3 * n - 1, False, 2 * n),
+                                  (2 * n - 1, None, n)):
+        with vdtf.Renderer(context=gl_context, memory_budget=budget, data_layout="voxel") as r:
+            exact = r.render(vol, tf, cam, **kw)
+            images[pairs] = r.render(vol, tf, cam, filtering="texture", **kw)
+            assert r._textures.nbytes == nbytes
+            if pairs is None:
+                assert r._textures.filtered is None
+                np.testing.assert_array_equal(images[pairs], exact)
+            else:
+                assert r._textures.filter_pairs == pairs
+                assert np.abs(images[pairs] - exact).max() < 0.02
+    # deeper than the driver's array layers: the 3-D copy too
+    tex = VolumeTextures(gl_context, vol, 2048, max_layers=23, layout="voxel")
+    try:
+        assert tex.filtered_texture(vol) is not None and not tex.filter_pairs
+        assert tex.filtered.depth == 24
+    finally:
+        tex.release()
+
+
 def test_image_baseline_on_llvmpipe(renderer):
     # a 64x64 image and its VH stored once on Mesa llvmpipe: compared with a tolerance, and only
     # on that renderer (other drivers round differently; the reference tests cover them)

@@ -346,7 +346,7 @@ class Renderer:
         masked = prep.region is not None and prep.region.mask is not None
         defines = dict(DATA_KIND=tex.kind, INTERP_LINEAR=int(interpolation == "linear"),
                        HAS_NONFINITE=int(bool(volume.has_nonfinite) and tex.kind == 0),
-                       SHADING=0, HW_FILTER=0, REGION_MASK=int(masked),
+                       SHADING=0, HW_FILTER=0, FILTER_PAIRS=0, REGION_MASK=int(masked),
                        CELL_LAYOUT=tex.cell_layout, PAIR_BITS=tex.pair_bits)
         return prep, tex, defines
 
@@ -502,6 +502,7 @@ class Renderer:
         if filtering == "texture" and interpolation == "linear":
             if tex.filtered_texture(volume) is not None:
                 defines["HW_FILTER"] = 1
+                defines["FILTER_PAIRS"] = int(tex.filter_pairs)
         if check_flag(shading, "shading"):
             defines["SHADING"] = 1
             tex.gradient_texture(volume)

@@ -292,6 +292,27 @@ def z_pairs(data):
     return out
 
 
+def filter_pairs(data):
+    """The pairs of the filtered copy: an ``(nz, ny, nx, 2)`` array of ``data``'s dtype whose
+    texel ``(k, j, i)`` holds ``v(i, j, k)`` and ``v(i, j, k + 1)`` as two channels (the last
+    slice repeats, as in :func:`z_pairs`). Uploaded as a 2-D array texture, a layer a z slice,
+    the texture unit filters both channels bilinearly in one fetch and the shader interpolates
+    between them in z, at full precision.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> filter_pairs(np.array([1, 2, 3], dtype=np.uint8).reshape(3, 1, 1))[:, 0, 0].tolist()
+    [[1, 2], [2, 3], [3, 3]]
+    """
+    data = np.asarray(data)
+    out = np.empty(data.shape + (2,), dtype=data.dtype)
+    out[..., 0] = data
+    out[:-1, ..., 1] = data[1:]
+    out[-1, ..., 1] = data[-1]
+    return out
+
+
 def cell_corners(data):
     """The cell layout of ``data`` (``(nz, ny, nx)``): an ``(nz, ny, nx, 4)`` array whose
     texel ``(k, j, i)`` holds ``v(i, j, k), v(i+1, j, k), v(i, j+1, k), v(i+1, j+1, k)``, the
@@ -502,8 +523,11 @@ class VolumeTextures:
         The ``(lo, hi)`` the shaders normalize with (the volume's, or the rebased one).
     gradient : moderngl.Texture3D or None
         Made by :meth:`gradient_texture`.
-    filtered : moderngl.Texture3D or None
-        Made by :meth:`filtered_texture`.
+    filtered : moderngl.TextureArray, moderngl.Texture3D or None
+        Made by :meth:`filtered_texture`: z pairs in a 2-D array texture
+        (:func:`filter_pairs`), or a 3-D texture where the pairs do not fit.
+    filter_pairs : bool
+        Whether ``filtered`` holds z pairs (``FILTER_PAIRS`` of ``common.glsl``).
     filter_scale : (float, float)
         Value of a filtered texel ``t``: ``t·scale + offset``.
     plan : UploadPlan
@@ -559,6 +583,12 @@ class VolumeTextures:
         """``PAIR_BITS`` of ``common.glsl``: half the bits of a pair texel (0 outside the
         ``"pair"`` layout)."""
         return 4 * _TEXEL_BYTES[self.data.dtype] if self.texels == "pair" else 0
+
+    @property
+    def filter_pairs(self):
+        """Whether the filtered copy holds z pairs in a 2-D array texture
+        (:func:`filter_pairs`), ``FILTER_PAIRS`` of ``common.glsl``."""
+        return hasattr(self.filtered, "layers")
 
     @property
     def cell_layout(self):
@@ -720,7 +750,14 @@ class VolumeTextures:
     def filtered_texture(self, volume):
         """A normalized copy of the data that the texture unit can filter, made on first use,
         or ``None`` when the data has no such format (non-finite values, rebased uploads, other
-        dtypes) or the copy does not fit the memory budget: then the shader interpolates."""
+        dtypes) or the copy does not fit the memory budget: then the shader interpolates.
+
+        The copy holds z pairs (:func:`filter_pairs`) in a 2-D array texture, twice the bytes
+        of the data: one bilinear fetch gives the two faces of a sample's cell, where a 3-D
+        texture's trilinear fetch reads eight texels a channel (on llvmpipe the render took
+        0.72-0.96x the time, docs/benchmarks.md), and the z weight is the shader's float
+        rather than the texture unit's fixed point. A 3-D texture of the data itself is the
+        fallback where the pairs exceed the budget or the driver's array layers."""
         if self._filter_tried:
             return self.filtered
         self._filter_tried = True
@@ -728,15 +765,23 @@ class VolumeTextures:
         fmt = FILTER_FORMAT.get(volume.data.dtype)
         if fmt is None or volume.has_nonfinite or rebase_on_upload(volume):
             return None
-        if self.budget is not None and self.nbytes + volume.data.nbytes > self.budget:
-            return None
         nz, ny, nx = volume.shape
+        pairs = ((self.budget is None or self.nbytes + 2 * volume.data.nbytes <= self.budget)
+                 and (self.max_layers is None or nz <= self.max_layers))
+        if not pairs and self.budget is not None \
+                and self.nbytes + volume.data.nbytes > self.budget:
+            return None
         data = np.ascontiguousarray(volume.data)
         if data.dtype == np.int16:
             data = data.view(np.uint16) ^ np.uint16(0x8000)  # v + 32768, exactly
-        tex = self._texture((nx, ny, nz), 1, data, fmt[0], f"{nx}x{ny}x{nz} filtered copy")
+        if pairs:
+            tex = self._texture((nx, ny, nz), 2, filter_pairs(data), fmt[0],
+                                f"{nx}x{ny}x{nz} filtered copy (z pairs)", array=True)
+            tex.repeat_x = tex.repeat_y = False  # layers clamp; the shader picks them exactly
+        else:
+            tex = self._texture((nx, ny, nz), 1, data, fmt[0], f"{nx}x{ny}x{nz} filtered copy")
+            tex.repeat_x = tex.repeat_y = tex.repeat_z = False
         tex.filter = (_LINEAR, _LINEAR)
-        tex.repeat_x = tex.repeat_y = tex.repeat_z = False
         self.filtered = tex
         self.filter_scale = (fmt[1], fmt[2])
         return tex
