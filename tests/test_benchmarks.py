@@ -140,3 +140,19 @@ def test_layout_speed_runs_and_the_layouts_agree(tmp_path, gl_context):
     assert all(float(r[f"{k} ms"]) > 0 for r in rows
                for k in ("cell", "gather", "pair", "voxel"))
     assert (tmp_path / "layout_speed.png").stat().st_size > 0
+
+
+def test_filter_speed_times_both_filtered_copies(tmp_path, gl_context):
+    """The budget the script gives its second renderer keeps the z pairs out and the 3-D copy
+    in: the two copies then draw different images, both within the texture filter's error of
+    the exact one (test_renderer's bound), and the script says so when they do not differ."""
+    text = _run("filter_speed.py", "--toy", "--sizes", "16", "--rounds", "1", "--datasets",
+                "tooth", "--views", "30,20", "--output", str(tmp_path))
+    assert "renderer:" in text and "did not keep the pairs out" not in text
+    with open(tmp_path / "filter_speed.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 1
+    (row,) = rows
+    assert all(float(row[f"{k} ms"]) > 0 for k in ("shader", "pairs", "3-D"))
+    assert 0 < float(row["pairs max diff"]) < 0.02 and 0 < float(row["3-D max diff"]) < 0.03
+    assert (tmp_path / "filter_speed.png").stat().st_size > 0
