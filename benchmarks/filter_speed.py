@@ -1,9 +1,9 @@
 """``render(..., filtering="texture")`` by the filtered copy it reads: z pairs or a 3-D texture.
 
 The texture unit's filter reads a normalized copy of the data. By default that copy holds a
-voxel and its z neighbour as two channels of a 2-D array texture (``vdtf.gl.textures.
-filter_pairs``): one bilinear fetch a sample, and the shader interpolates between the two
-faces. Where the pairs (twice the voxels' bytes) do not fit the memory budget, the copy is a
+voxel and its z neighbour as two channels of a 2-D array texture
+(``vdtf.gl.textures.z_pair_channels``): one bilinear fetch a sample, and the shader
+interpolates between the two faces. Where the pairs (twice the voxels' bytes) do not fit the memory budget, the copy is a
 3-D texture of the voxels and its trilinear filter. This script times both against the exact
 path (``filtering="shader"``, the shader's own interpolation) in the same run:
 

@@ -307,9 +307,9 @@ float lerp(float a, float b, float t) {
 // normalized copy of the data. Faster on most hardware,
 // but its weights may have only 8 fractional bits, so histograms never use it.
 // FILTER_PAIRS: the copy holds a voxel and its z neighbour as two channels of a 2-D array
-// texture, a layer a z slice (vdtf.gl.textures.filter_pairs): one bilinear fetch gives the
-// sample's value on the two z faces of its cell, and the shader interpolates between them
-// with the exact path's z weight. Otherwise a 3-D texture and its trilinear filter.
+// texture, a layer a z slice (vdtf.gl.textures.z_pair_channels): one bilinear fetch gives
+// the sample's value on the two z faces of its cell, and the shader interpolates between
+// them with the exact path's z weight. Otherwise a 3-D texture and its trilinear filter.
 #if FILTER_PAIRS
 layout(binding = UNIT_FILTERED) uniform sampler2DArray u_filtered;
 #else

@@ -292,7 +292,7 @@ def z_pairs(data):
     return out
 
 
-def filter_pairs(data):
+def z_pair_channels(data):
     """The pairs of the filtered copy: an ``(nz, ny, nx, 2)`` array of ``data``'s dtype whose
     texel ``(k, j, i)`` holds ``v(i, j, k)`` and ``v(i, j, k + 1)`` as two channels (the last
     slice repeats, as in :func:`z_pairs`). Uploaded as a 2-D array texture, a layer a z slice,
@@ -302,7 +302,7 @@ def filter_pairs(data):
     Examples
     --------
     >>> import numpy as np
-    >>> filter_pairs(np.array([1, 2, 3], dtype=np.uint8).reshape(3, 1, 1))[:, 0, 0].tolist()
+    >>> z_pair_channels(np.array([1, 2, 3], dtype=np.uint8).reshape(3, 1, 1))[:, 0, 0].tolist()
     [[1, 2], [2, 3], [3, 3]]
     """
     data = np.asarray(data)
@@ -525,7 +525,7 @@ class VolumeTextures:
         Made by :meth:`gradient_texture`.
     filtered : moderngl.TextureArray, moderngl.Texture3D or None
         Made by :meth:`filtered_texture`: z pairs in a 2-D array texture
-        (:func:`filter_pairs`), or a 3-D texture where the pairs do not fit.
+        (:func:`z_pair_channels`), or a 3-D texture where the pairs do not fit.
     filter_pairs : bool
         Whether ``filtered`` holds z pairs (``FILTER_PAIRS`` of ``common.glsl``).
     filter_scale : (float, float)
@@ -587,7 +587,7 @@ class VolumeTextures:
     @property
     def filter_pairs(self):
         """Whether the filtered copy holds z pairs in a 2-D array texture
-        (:func:`filter_pairs`), ``FILTER_PAIRS`` of ``common.glsl``."""
+        (:func:`z_pair_channels`), ``FILTER_PAIRS`` of ``common.glsl``."""
         return hasattr(self.filtered, "layers")
 
     @property
@@ -752,12 +752,13 @@ class VolumeTextures:
         or ``None`` when the data has no such format (non-finite values, rebased uploads, other
         dtypes) or the copy does not fit the memory budget: then the shader interpolates.
 
-        The copy holds z pairs (:func:`filter_pairs`) in a 2-D array texture, twice the bytes
-        of the data: one bilinear fetch gives the two faces of a sample's cell, where a 3-D
-        texture's trilinear fetch reads eight texels a channel (on llvmpipe the render took
-        0.72-0.96x the time, docs/benchmarks.md), and the z weight is the shader's float
-        rather than the texture unit's fixed point. A 3-D texture of the data itself is the
-        fallback where the pairs exceed the budget or the driver's array layers."""
+        The copy holds z pairs (:func:`z_pair_channels`) in a 2-D array texture, twice the
+        bytes of the data: one bilinear fetch of four texels gives the two z faces of a
+        sample's cell, where a 3-D texture's trilinear fetch reads eight (on llvmpipe the
+        render took 0.79-1.04x the 3-D copy's time, ``benchmarks/filter_speed.py``), and the z
+        weight is the shader's float rather than the texture unit's fixed point. A 3-D
+        texture of the data itself is the fallback where the pairs exceed the budget or the
+        driver's array layers."""
         if self._filter_tried:
             return self.filtered
         self._filter_tried = True
@@ -775,7 +776,7 @@ class VolumeTextures:
         if data.dtype == np.int16:
             data = data.view(np.uint16) ^ np.uint16(0x8000)  # v + 32768, exactly
         if pairs:
-            tex = self._texture((nx, ny, nz), 2, filter_pairs(data), fmt[0],
+            tex = self._texture((nx, ny, nz), 2, z_pair_channels(data), fmt[0],
                                 f"{nx}x{ny}x{nz} filtered copy (z pairs)", array=True)
             tex.repeat_x = tex.repeat_y = False  # layers clamp; the shader picks them exactly
         else:
