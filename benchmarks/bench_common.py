@@ -1,9 +1,12 @@
-"""What the benchmark scripts share: their data sets, a CSV of their rows and a Markdown table.
+"""What the benchmark scripts share: their data sets and scene arguments, a CSV of their rows,
+a Markdown table and the way a plot is saved.
 
 Imported by the scripts beside it (``from bench_common import ...``), as ``pyvista_timing`` is.
 """
 
+import argparse
 import csv
+from pathlib import Path
 
 import numpy as np
 
@@ -33,6 +36,30 @@ def available_datasets(names, toy=False):
         yield name, vol
 
 
+def parse_view(text):
+    """``"az,el"`` → (azimuth, elevation) in degrees."""
+    try:
+        az, el = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"a view is 'azimuth,elevation' in degrees (e.g. 30,20), got {text!r}") from None
+    return az, el
+
+
+def scene_arguments(ap, output, views=((30.0, 20.0),)):
+    """Add the arguments of the timing scripts' scenes to ``ap``: ``--sizes`` (window sides,
+    also the slice counts), ``--datasets``, ``--views`` (orbits, :func:`parse_view`),
+    ``--bins``, ``--toy`` and ``--output`` (default ``output``)."""
+    ap.add_argument("--sizes", type=int, nargs="+", default=[256, 512])
+    ap.add_argument("--datasets", nargs="+", default=["tooth", "foot"])
+    ap.add_argument("--views", nargs="+", default=list(views), type=parse_view,
+                    help="azimuth,elevation of Camera.orbit (0,0 looks along -x, 90,0 along -y, "
+                         "0,90 along -z)")
+    ap.add_argument("--bins", type=int, default=256)
+    ap.add_argument("--toy", action="store_true", help="every 8th voxel (for the tests)")
+    ap.add_argument("--output", type=Path, default=output)
+
+
 def write_csv(path, rows, fieldnames=None):
     """Write ``rows`` (dicts) to ``path`` as CSV, columns in the first row's order unless
     ``fieldnames`` gives them."""
@@ -48,3 +75,12 @@ def print_table(head, rows):
     print("|" + "---|" * len(head))
     for cells in rows:
         print("| " + " | ".join(cells) + " |")
+
+
+def save_figure(fig, path):
+    """Lay out ``fig``, write it to ``path`` (110 dpi) and close it."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

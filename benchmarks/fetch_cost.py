@@ -50,7 +50,7 @@ from pathlib import Path
 import numpy as np
 
 import vdtf
-from bench_common import available_datasets, print_table, write_csv
+from bench_common import available_datasets, print_table, save_figure, write_csv
 from vdtf.gl.textures import cell_corners, cell_corners_8
 
 HERE = Path(__file__).resolve().parent
@@ -277,9 +277,7 @@ def plot(rows, path):
         ax.set_title("rays along one axis of the data (x: contiguous)")
         ax.legend(fontsize=8)
     fig.suptitle("trilinear sample fetches by data layout (grey: not exact / no fetch)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 if __name__ == "__main__":

@@ -39,9 +39,10 @@ from pathlib import Path
 import numpy as np
 
 import vdtf
-from bench_common import available_datasets, print_table, write_csv
+from bench_common import (available_datasets, print_table, save_figure, scene_arguments,
+                          write_csv)
 from vdtf.gl.textures import cell_factor, texel_layout
-from vtk_speed import VTK_MIN_TRANSMITTANCE, parse_view, transfer_function
+from vtk_speed import VTK_MIN_TRANSMITTANCE, transfer_function
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "results"
@@ -116,24 +117,16 @@ def plot(rows, path):
     ax.set_ylabel("layout's time / cells'")
     ax.set_title("Which layout is faster, by the cells' memory (below 1: not the cells)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[256, 512])
-    ap.add_argument("--datasets", nargs="+", default=["tooth", "foot"])
+    scene_arguments(ap, OUT)
     ap.add_argument("--crops", type=int, nargs="*", default=[128, 160, 192],
                     help="edges of centred crops of the foot (none: --crops with no value)")
-    ap.add_argument("--views", nargs="+", default=[(30.0, 20.0)], type=parse_view,
-                    help="azimuth,elevation of Camera.orbit")
     ap.add_argument("--passes", nargs="+", default=["render", "vh"], choices=["render", "vh"])
     ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--bins", type=int, default=256)
-    ap.add_argument("--toy", action="store_true", help="every 8th voxel (for the tests)")
-    ap.add_argument("--output", type=Path, default=OUT)
     args = ap.parse_args(argv)
     args.output.mkdir(parents=True, exist_ok=True)
     rows = []

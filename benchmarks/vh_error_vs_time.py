@@ -43,6 +43,7 @@ import numpy as np
 
 import vdtf
 from vdtf import reference
+from bench_common import save_figure
 from pyvista_timing import pyvista_time
 
 HERE = Path(__file__).resolve().parent
@@ -321,8 +322,7 @@ def plot_study(rows, path):
             ax.set_ylabel("L1 error of the normalized VH")
             ax.grid(True, which="both", alpha=0.3)
             ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
     print(f"wrote {path}")
 
 
@@ -350,8 +350,7 @@ def plot(rows, path):
         ax.set_title(name)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
     print(f"wrote {path}")
 
 

@@ -39,7 +39,7 @@ import time
 from pathlib import Path
 
 import vdtf
-from bench_common import available_datasets, print_table, write_csv
+from bench_common import available_datasets, print_table, scene_arguments, write_csv
 from pyvista_timing import pyvista_time
 
 HERE = Path(__file__).resolve().parent
@@ -57,16 +57,6 @@ def transfer_function(name):
     return vdtf.GaussianMixture([0.33, 0.55, 0.8], [0.05, 0.05, 0.06], [0.1, 0.3, 0.9])
 
 
-def parse_view(text):
-    """``"az,el"`` → (azimuth, elevation) in degrees."""
-    try:
-        az, el = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"a view is 'azimuth,elevation' in degrees (e.g. 30,20), got {text!r}") from None
-    return az, el
-
-
 def timed(fn, repeats):
     fn()  # warm-up: compile, upload, brick grid
     times = []
@@ -79,16 +69,9 @@ def timed(fn, repeats):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[256, 512])
-    ap.add_argument("--datasets", nargs="+", default=["tooth", "foot"])
+    scene_arguments(ap, OUT)
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--bins", type=int, default=256)
-    ap.add_argument("--views", nargs="+", default=[(30.0, 20.0)], type=parse_view,
-                    help="azimuth,elevation of Camera.orbit (0,0 looks along -x, 90,0 along -y, "
-                         "0,90 along -z)")
-    ap.add_argument("--toy", action="store_true", help="every 8th voxel (for the tests)")
     ap.add_argument("--no-pyvista", action="store_true")
-    ap.add_argument("--output", type=Path, default=OUT)
     args = ap.parse_args(argv)
     args.output.mkdir(parents=True, exist_ok=True)
     rows = []
