@@ -393,8 +393,9 @@ def test_texture_filtering_is_close_to_the_exact_image(renderer, dtype):
         renderer.render(vol, tf, cam, filtering="bilinear")
 
 
+@pytest.mark.parametrize("method", ["compute", "slices"])
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.int16, np.float32])
-def test_texture_filtering_in_z_pairs_takes_the_shaders_z_weight(renderer, dtype):
+def test_texture_filtering_in_z_pairs_takes_the_shaders_z_weight(renderer, dtype, method):
     # the filtered copy holds z pairs: the texture unit filters x and y, the shader z with the
     # exact path's weight. On a volume constant in x and y the bilinear weights only ever meet
     # equal texels, so the image is the exact one up to float rounding (a 3-D copy's trilinear
@@ -406,7 +407,7 @@ def test_texture_filtering_in_z_pairs_takes_the_shaders_z_weight(renderer, dtype
     vol = vdtf.Volume(data)
     tf = vdtf.GaussianMixture([0.3, 0.6], [0.15, 0.1], [0.3, 0.5])
     cam = vdtf.Camera.orbit(30, 20, size=(24, 24))
-    kw = dict(slices=48, bins=64, colormap="viridis")
+    kw = dict(slices=48, bins=64, colormap="viridis", method=method)
     exact = renderer.render(vol, tf, cam, **kw)
     fast = renderer.render(vol, tf, cam, filtering="texture", **kw)
     assert renderer._textures.filter_pairs
