@@ -479,10 +479,14 @@ class Renderer:
         texture made (once per volume). A ray stops once its transmittance is at most
         ``min_transmittance`` (early ray termination, as in the reference: each pixel's
         alpha then falls short by at most that; 0 composites every sample).
-        ``filtering="texture"`` lets the texture unit do the trilinear interpolation (uint8,
-        uint16, int16 and finite float32 data; otherwise the shader interpolates): faster on
-        llvmpipe and most GPUs, but the filter's weights may have only 8 fractional bits, so
-        the image can differ from the reference's in samples near bin edges.
+        ``filtering="texture"`` lets the texture unit interpolate in x and y from a copy of
+        the data in z pairs, and the shader between the pairs in z (uint8, uint16, int16 and
+        finite float32 data; otherwise the shader interpolates; a 3-D copy and its trilinear
+        filter where the pairs do not fit the budget, :meth:`VolumeTextures.filtered_texture
+        <vdtf.gl.textures.VolumeTextures.filtered_texture>`): meant for GPUs, whose texture
+        units filter in hardware (on llvmpipe it costs what the exact path does), but the
+        filter's weights may have only 8 fractional bits, so the image can differ from the
+        reference's in samples near bin edges.
         ``"shader"`` (default) interpolates exactly as :func:`vdtf.reference.render` and as
         every histogram pass does. ``integration`` and ``substeps`` as
         :func:`vdtf.reference.render` (``"preintegrated"`` on the compute pass only).
