@@ -3,9 +3,10 @@
 The texture unit's filter reads a normalized copy of the data. By default that copy holds a
 voxel and its z neighbour as two channels of a 2-D array texture
 (``vdtf.gl.textures.z_pair_channels``): one bilinear fetch a sample, and the shader
-interpolates between the two faces. Where the pairs (twice the voxels' bytes) do not fit the memory budget, the copy is a
-3-D texture of the voxels and its trilinear filter. This script times both against the exact
-path (``filtering="shader"``, the shader's own interpolation) in the same run:
+interpolates between the two faces. Where the pairs (twice the voxels' bytes) do not fit the
+memory budget, the copy is a 3-D texture of the voxels and its trilinear filter. This script
+times both against the exact path (``filtering="shader"``, the shader's own interpolation) in
+the same run:
 
 * for the tooth (built in) and the foot (shared data; a missing file is skipped with a note),
 * at each window size (``slices`` = the window side) and orbit (``--views``),

@@ -426,19 +426,18 @@ def test_texture_filtering_takes_a_3d_copy_where_the_pairs_do_not_fit(gl_context
     cam = vdtf.Camera.orbit(30, 20, size=(24, 24))
     kw = dict(slices=48, bins=64, colormap="viridis")
     n = 24**3
-    images = {}
     for budget, pairs, nbytes in ((3 * n, True, 3 * n), (3 * n - 1, False, 2 * n),
                                   (2 * n - 1, None, n)):
         with vdtf.Renderer(context=gl_context, memory_budget=budget, data_layout="voxel") as r:
             exact = r.render(vol, tf, cam, **kw)
-            images[pairs] = r.render(vol, tf, cam, filtering="texture", **kw)
+            fast = r.render(vol, tf, cam, filtering="texture", **kw)
             assert r._textures.nbytes == nbytes
             if pairs is None:
                 assert r._textures.filtered is None
-                np.testing.assert_array_equal(images[pairs], exact)
+                np.testing.assert_array_equal(fast, exact)
             else:
                 assert r._textures.filter_pairs == pairs
-                assert np.abs(images[pairs] - exact).max() < 0.02
+                assert np.abs(fast - exact).max() < 0.02
     # deeper than the driver's array layers: the 3-D copy too
     tex = VolumeTextures(gl_context, vol, 2048, max_layers=23, layout="voxel")
     try:
