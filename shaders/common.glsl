@@ -537,6 +537,19 @@ float shade(Ray r, vec3 c) {
 // in the order it crosses them, whose step ratio is the sub-piece's length (opacity units)
 // times the fraction of the value's run that lies in that bin. A piece composites like a
 // sample. The walk runs in either direction over the same boundaries (the adjoint walks back).
+//
+// QUADRATIC (integration="quadratic", trilinear data): the value along a sub-piece is the
+// quadratic through its ends and its middle instead, q(t) = x0 + beta t + a t^2 for t in [0, 1]
+// from the sub-piece's near end (in depth) to its far end, whichever way the walk runs. It is
+// split where it turns into parts on which it is monotonic; a part's piece in bin b spans the t
+// between the roots of q(t) = b and q(t) = b + 1 (or the part's ends). Everything but the order
+// the parts and pieces come in is computed from the depth order, so both directions of the walk
+// give the same pieces to the bit.
+#if defined(QUADRATIC) && INTERP_LINEAR
+#define QUAD_WALK 1
+#else
+#define QUAD_WALK 0
+#endif
 uniform int u_substeps;
 int c_substeps;
 #if INTERP_LINEAR
@@ -562,6 +575,14 @@ struct Walk {
     bool level;        // xa == xb: one piece
     float len;         // length of the sub-piece in opacity units
     int bin, bin_end, bstep;  // its pieces still to come: bin, bin + bstep, ..., bin_end
+#if QUAD_WALK
+    vec4 q;            // (x0, beta, a, x1) of the sub-piece's quadratic, t = 0 at its near end
+    float zlo, zhi;    // the sub-piece's depths at t = 0 and t = 1
+    float turn;        // where q turns, in (0, 1); -1 where it does not
+    int part;          // the current part: 0 on [0, turn] (or [0, 1]), 1 on [turn, 1]
+    float t0, t1;      // its t range
+    bool rising;       // whether q rises on it
+#endif
 };
 
 float value_at(Ray r, float z) {
@@ -608,8 +629,72 @@ Walk walk_begin(Ray r, float z0, float z1) {
     w.bin = 1;
     w.bin_end = 0;
     w.bstep = 1;
+#if QUAD_WALK
+    w.q = vec4(0.0);
+    w.zlo = z0;
+    w.zhi = z0;
+    w.turn = -1.0;
+    w.part = 0;
+    w.t0 = 0.0;
+    w.t1 = 1.0;
+    w.rising = true;
+#endif
     return w;
 }
+
+// The bins of a run of the value from x0 to x1 (walk order, already clipped to [0, N]).
+void set_bins(inout Walk w, float x0, float x1) {
+    w.xa = x0;
+    w.xb = x1;
+    w.xmin = min(x0, x1);
+    w.xmax = max(x0, x1);
+    w.level = !(w.xmax > w.xmin);
+    int blo = min(int(floor(w.xmin)), c_bins - 1);
+    int bhi = w.level ? blo : max(min(int(ceil(w.xmax)) - 1, c_bins - 1), blo);
+    if (x1 >= x0) {
+        w.bin = blo;
+        w.bin_end = bhi;
+        w.bstep = 1;
+    } else {
+        w.bin = bhi;
+        w.bin_end = blo;
+        w.bstep = -1;
+    }
+}
+
+#if QUAD_WALK
+float quad_at(vec4 q, float t) {
+    return q.x + t * (q.y + t * q.z);
+}
+
+// Part k of the current sub-piece (vdtf.reference._monotone_parts): its t range, and its bins in
+// walk order.
+void set_part(inout Walk w, int k) {
+    w.part = k;
+    bool split = w.turn > 0.0;
+    w.t0 = k == 1 ? w.turn : 0.0;
+    w.t1 = (k == 0 && split) ? w.turn : 1.0;
+    float q0 = k == 1 ? quad_at(w.q, w.turn) : w.q.x;
+    float q1 = (k == 0 && split) ? quad_at(w.q, w.turn) : w.q.w;
+    w.rising = q1 >= q0;
+    float n = float(c_bins);
+    if (w.dir > 0.0) set_bins(w, clamp(q0, 0.0, n), clamp(q1, 0.0, n));
+    else set_bins(w, clamp(q1, 0.0, n), clamp(q0, 0.0, n));
+}
+
+// The t in [t0, t1] where q (monotonic there) reaches x: the root of a t^2 + beta t + c = 0 in
+// the form that does not cancel, the one nearer the range, clipped into it.
+float quad_root(vec4 q, float x, float t0, float t1) {
+    float c = q.x - x;
+    float root = sqrt(max(q.y * q.y - 4.0 * q.z * c, 0.0));
+    float s = -0.5 * (q.y + (q.y >= 0.0 ? root : -root));
+    float mid = 0.5 * (t0 + t1);
+    float r1 = q.z != 0.0 ? s / q.z : 3e38;  // a = 0: the one root c / s = -c / beta
+    float r2 = s != 0.0 ? c / s : 3e38;
+    float t = abs(r1 - mid) <= abs(r2 - mid) ? r1 : r2;
+    return clamp(abs(t) < 1e38 ? t : mid, t0, t1);
+}
+#endif
 
 // The next segment: from w.z to the nearest slab boundary or voxel plane ahead (or the end).
 bool next_segment(Ray r, inout Walk w) {
@@ -672,28 +757,31 @@ bool next_subpiece(Ray r, inout Walk w, bool same_segment) {
         va = value_at(r, 0.5 * (za + zb));
         vb = va;
 #endif
+#if QUAD_WALK
+        float vm = value_at(r, 0.5 * (za + zb));
+        if (!(za != zb) || isnan(va) || isnan(vb) || isnan(vm)) continue;
+#else
         if (!(za != zb) || isnan(va) || isnan(vb)) continue;
+#endif
         w.za = za;
         w.zb = zb;
         w.len = abs(zb - za) * (r.ratio / c_ds);
-        float x0 = clamp(va * float(c_bins) / c_span, 0.0, float(c_bins));
-        float x1 = clamp(vb * float(c_bins) / c_span, 0.0, float(c_bins));
-        w.xa = x0;
-        w.xb = x1;
-        w.xmin = min(x0, x1);
-        w.xmax = max(x0, x1);
-        w.level = !(w.xmax > w.xmin);
-        int blo = min(int(floor(w.xmin)), c_bins - 1);
-        int bhi = w.level ? blo : max(min(int(ceil(w.xmax)) - 1, c_bins - 1), blo);
-        if (x1 >= x0) {
-            w.bin = blo;
-            w.bin_end = bhi;
-            w.bstep = 1;
-        } else {
-            w.bin = bhi;
-            w.bin_end = blo;
-            w.bstep = -1;
-        }
+#if QUAD_WALK
+        // in depth order, whichever way the walk runs
+        float scale = float(c_bins) / c_span;
+        float qa = (w.dir > 0.0 ? va : vb) * scale;
+        float qb = (w.dir > 0.0 ? vb : va) * scale;
+        float qm = vm * scale;
+        w.q = vec4(qa, 4.0 * qm - 3.0 * qa - qb, 2.0 * (qa - 2.0 * qm + qb), qb);
+        w.zlo = min(za, zb);
+        w.zhi = max(za, zb);
+        float turn = w.q.z != 0.0 ? -w.q.y / (2.0 * w.q.z) : -1.0;
+        w.turn = (turn > 0.0 && turn < 1.0) ? turn : -1.0;
+        set_part(w, (w.dir > 0.0 || w.turn < 0.0) ? 0 : 1);
+#else
+        set_bins(w, clamp(va * float(c_bins) / c_span, 0.0, float(c_bins)),
+                 clamp(vb * float(c_bins) / c_span, 0.0, float(c_bins)));
+#endif
         return true;
     }
 }
@@ -704,6 +792,31 @@ bool next_subpiece(Ray r, inout Walk w, bool same_segment) {
 bool walk_piece(Ray r, inout Walk w, out int bin, out float ratio, out vec3 pos) {
     int b = w.bin;
     w.bin += w.bstep;
+#if QUAD_WALK
+    // t (from the near end) of the piece's ends: the part's own where the piece reaches them
+    float t, frac;
+    if (w.level) {
+        frac = w.t1 - w.t0;
+        t = 0.5 * (w.t0 + w.t1);
+    } else {
+        float lo = max(float(b), w.xmin), hi = min(float(b + 1), w.xmax);
+        float tlo = lo <= w.xmin ? (w.rising ? w.t0 : w.t1) : quad_root(w.q, lo, w.t0, w.t1);
+        float thi = hi >= w.xmax ? (w.rising ? w.t1 : w.t0) : quad_root(w.q, hi, w.t0, w.t1);
+        frac = abs(thi - tlo);
+        t = 0.5 * (tlo + thi);
+    }
+    bin = b;
+    ratio = frac * w.len;
+    pos = clamp(r.a + r.g * (w.zlo + t * (w.zhi - w.zlo)), vec3(0.0), vec3(c_dims - 1));
+    if (b != w.bin_end) return false;
+    // the sub-piece's other part, if it has one still to come
+    int next = w.dir > 0.0 ? 1 : 0;
+    if (w.turn > 0.0 && w.part != next) {
+        set_part(w, next);
+        return false;
+    }
+    return true;
+#else
     float frac = 1.0, t = 0.5;
     if (!w.level) {
         float lo = max(float(b), w.xmin), hi = min(float(b + 1), w.xmax);
@@ -714,6 +827,7 @@ bool walk_piece(Ray r, inout Walk w, out int bin, out float ratio, out vec3 pos)
     ratio = frac * w.len;
     pos = clamp(r.a + r.g * (w.za + t * (w.zb - w.za)), vec3(0.0), vec3(c_dims - 1));
     return b == w.bin_end;
+#endif
 }
 
 // The next piece of the walk, as walk_piece(). False at the end (of the current segment with

@@ -24,7 +24,8 @@ import numpy as np
 
 from .histogram import VisibilityHistogram
 from .sampling import (bin_table, check_background, check_flag, check_min_transmittance,
-                       check_skip_threshold, info_record, prepare, resolve_colormap)
+                       check_skip_threshold, info_record, is_preintegrated, prepare,
+                       resolve_colormap)
 
 #: Headlight shading: ambient and diffuse weights (``render(..., shading=True)``).
 AMBIENT = 0.3
@@ -200,7 +201,7 @@ def samples(volume, plan, bins, interpolation="linear", *, geometry=False, pixel
 
 
 def segments(volume, plan, bins, interpolation="linear", substeps=1, *, geometry=False,
-             pixels=None):
+             pixels=None, quadratic=False):
     """Iterate over the pieces of pre-integration (``integration="preintegrated"``), front to
     back; the same records as :func:`samples`.
 
@@ -229,6 +230,18 @@ def segments(volume, plan, bins, interpolation="linear", substeps=1, *, geometry
     outside the value range are clipped at the segment's ends (exact when the data lie in the
     range, the default).
 
+    With ``quadratic`` (``integration="quadratic"``, trilinear data only) the value along each
+    part is instead the quadratic through its values at both ends and the middle,
+    ``q(t) = x0 + β·t + a·t²`` with ``β = 4·xm − 3·x0 − x1`` and ``a = 2·(x0 − 2·xm + x1)`` for
+    ``t ∈ [0, 1]``: exact wherever the trilinear interpolant is at most quadratic along the ray
+    (the cubic term of a cell, the product of the ray's three direction cosines and the cell's
+    ``xyz`` coefficient, is what it leaves out). The part is split where ``q`` turns
+    (``t* = −β/2a``) into pieces on which it is monotonic, and a bin ``b`` of such a piece gets
+    the length ``ℓ·|t(hi) − t(lo)|``, ``t(x)`` the root of ``q(t) = x`` on the piece. ``q`` is
+    clipped to the value range as a whole: where it leaves the range, the length goes to the
+    first or last bin. One interpolation more per part than the linear value buys the error of
+    about four times the substeps (docs/benchmarks.md).
+
     Parameters
     ----------
     volume : Volume
@@ -240,6 +253,9 @@ def segments(volume, plan, bins, interpolation="linear", substeps=1, *, geometry
         Also yield the pieces' middle points (voxel coordinates) and unit ray directions.
     pixels : ndarray of int, optional
         As :func:`samples`.
+    quadratic : bool
+        The value quadratic along each part (see above; ignored with ``"nearest"``, whose
+        value is constant on a segment).
 
     Yields
     ------
@@ -295,11 +311,23 @@ def segments(volume, plan, bins, interpolation="linear", substeps=1, *, geometry
         else:
             va = _interpolate(volume, pa, "linear")
             vb = _interpolate(volume, pb, "linear")
+        quad = quadratic and interpolation != "nearest"
+        if quad:
+            vm = _interpolate(volume, np.clip(ca[ray] + cg[ray] * (0.5 * (za + zb))[:, None],
+                                              0.0, nmax), "linear")
         good = ~(np.isnan(va) | np.isnan(vb))
+        if quad:
+            good &= ~np.isnan(vm)
+            vm = vm[good]
         ray, za, zb, va, vb = ray[good], za[good], zb[good], va[good], vb[good]
-        with np.errstate(over="ignore", invalid="ignore"):
-            x0 = np.clip(va * bins / span, 0.0, bins)
-            x1 = np.clip(vb * bins / span, 0.0, bins)
+        if quad:
+            ray, za, zb, x0, x1, t0, t1, qc = _monotone_parts(ray, za, zb, va, vm, vb,
+                                                              bins / span)
+            x0, x1 = np.clip(x0, 0.0, bins), np.clip(x1, 0.0, bins)
+        else:
+            with np.errstate(over="ignore", invalid="ignore"):
+                x0 = np.clip(va * bins / span, 0.0, bins)
+                x1 = np.clip(vb * bins / span, 0.0, bins)
         xmin, xmax = np.minimum(x0, x1), np.maximum(x0, x1)
         flat = xmax <= xmin
         blo = np.minimum(np.floor(xmin).astype(np.int64), bins - 1)
@@ -313,8 +341,18 @@ def segments(volume, plan, bins, interpolation="linear", substeps=1, *, geometry
         length = (zb - za) * per_depth[sl][ray]
         lo_x = np.maximum(b, xmin[seg])
         hi_x = np.minimum(b + 1.0, xmax[seg])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            frac = np.where(flat[seg], 1.0, (hi_x - lo_x) / (xmax - xmin)[seg])
+        if quad:
+            # the depths (as t) where the quadratic reaches the piece's bin edges; a piece that
+            # starts or ends where the part does takes the part's own end
+            ta, tb = t0[seg], t1[seg]
+            at_lo = np.where(lo_x <= xmin[seg], np.where(up, ta, tb),
+                             _quadratic_root(qc[seg], lo_x, ta, tb))
+            at_hi = np.where(hi_x >= xmax[seg], np.where(up, tb, ta),
+                             _quadratic_root(qc[seg], hi_x, ta, tb))
+            frac = np.where(flat[seg], tb - ta, np.abs(at_hi - at_lo))
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                frac = np.where(flat[seg], 1.0, (hi_x - lo_x) / (xmax - xmin)[seg])
         r = frac * length[seg]
         pray = ray[seg]
         start = np.r_[True, pray[1:] != pray[:-1]]
@@ -323,9 +361,12 @@ def segments(volume, plan, bins, interpolation="linear", substeps=1, *, geometry
         order = np.argsort(pos, kind="stable")
         bounds = np.cumsum(np.bincount(pos))
         if geometry:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t = np.where(flat[seg], 0.5,
-                             (0.5 * (lo_x + hi_x) - x0[seg]) / (x1 - x0)[seg])
+            if quad:
+                t = np.where(flat[seg], 0.5 * (ta + tb), 0.5 * (at_lo + at_hi))
+            else:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    t = np.where(flat[seg], 0.5,
+                                 (0.5 * (lo_x + hi_x) - x0[seg]) / (x1 - x0)[seg])
             zm = za[seg] + t * (zb - za)[seg]
             cm = np.clip(ca[pray] + cg[pray] * zm[:, None], 0.0, nmax)
         cids = ids[sl]
@@ -340,11 +381,66 @@ def segments(volume, plan, bins, interpolation="linear", substeps=1, *, geometry
                 yield cids[pray[q]], b[q], r[q]
 
 
+def _monotone_parts(ray, za, zb, va, vm, vb, scale):
+    """Split each part (depths ``za < zb``, values at its ends and middle) where the quadratic
+    through those values turns, into pieces on which it is monotonic (:func:`segments`).
+
+    Returns the pieces' ``ray, za, zb`` (those of their part), their unclipped normalized
+    values ``x0, x1`` at their ends ``t0, t1`` (in ``[0, 1]`` along the part) and the
+    quadratic's coefficients ``(x(0), β, a)``, one row a piece.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        qa, qm, qb = va * scale, vm * scale, vb * scale
+        beta = 4.0 * qm - 3.0 * qa - qb
+        a = 2.0 * (qa - 2.0 * qm + qb)
+        with np.errstate(divide="ignore"):
+            turn = np.where(a != 0.0, -beta / (2.0 * a), np.nan)
+    split = (turn > 0.0) & (turn < 1.0)
+    n = 1 + split.astype(np.int64)
+    part = np.repeat(np.arange(ray.size), n)
+    second = np.arange(part.size) - np.repeat(np.cumsum(n) - n, n) == 1
+    t0 = np.where(second, turn[part], 0.0)
+    t1 = np.where(split[part] & ~second, turn[part], 1.0)
+    qc = np.stack([qa, beta, a], axis=1)[part]
+    x0 = _quadratic(qc, t0)
+    x1 = _quadratic(qc, t1)
+    # the ends of the part are its values themselves (not the polynomial's rounding of them)
+    x0 = np.where(second, x0, qa[part])
+    x1 = np.where(split[part] & ~second, x1, qb[part])
+    return ray[part], za[part], zb[part], x0, x1, t0, t1, qc
+
+
+def _quadratic(qc, t):
+    """``x(0) + β·t + a·t²`` for rows ``qc = (x(0), β, a)``."""
+    return qc[:, 0] + t * (qc[:, 1] + t * qc[:, 2])
+
+
+def _quadratic_root(qc, x, t0, t1):
+    """The ``t`` in ``[t0, t1]`` where the quadratic ``qc`` (monotonic there) reaches ``x``.
+
+    The two roots of ``a·t² + β·t + (x(0) − x) = 0`` are taken in the form that does not
+    cancel (``s = −(β + sign(β)·√D)/2``, roots ``s/a`` and ``c/s``), the one nearer the
+    interval chosen and clipped into it (rounding may put it just outside).
+    """
+    c = qc[:, 0] - x
+    beta, a = qc[:, 1], qc[:, 2]
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        root = np.sqrt(np.maximum(beta * beta - 4.0 * a * c, 0.0))
+        s = -0.5 * (beta + np.where(beta >= 0.0, root, -root))
+        r1 = np.where(a != 0.0, s / a, np.nan)
+        r2 = np.where(s != 0.0, c / s, np.nan)
+    mid = 0.5 * (t0 + t1)
+    d1 = np.where(np.isfinite(r1), np.abs(r1 - mid), np.inf)
+    d2 = np.where(np.isfinite(r2), np.abs(r2 - mid), np.inf)
+    t = np.where(d1 <= d2, r1, r2)
+    return np.clip(np.where(np.isfinite(t), t, mid), t0, t1)
+
+
 def _stream(volume, plan, bins, interpolation, prep, *, geometry=False, pixels=None):
     """The samples (``"sampled"``) or pieces (``"preintegrated"``) of one call's plan."""
-    if prep is not None and prep.integration == "preintegrated":
+    if prep is not None and is_preintegrated(prep.integration):
         return segments(volume, plan, bins, interpolation, prep.substeps, geometry=geometry,
-                        pixels=pixels)
+                        pixels=pixels, quadratic=prep.integration == "quadratic")
     return samples(volume, plan, bins, interpolation, geometry=geometry, pixels=pixels)
 
 

@@ -32,18 +32,28 @@ __all__ = ["SlicePlan", "plan_slices", "check_bins", "check_slices", "check_inte
            "opacity_table", "bin_table", "extinction", "resolve_colormap", "check_min_transmittance",
            "check_flag", "check_background", "INTERPOLATIONS", "Preparation", "prepare",
            "INFO_KEYS", "info_record", "PixelRegion", "check_region", "INTEGRATIONS",
-           "check_integration", "check_substeps", "MAX_SUBSTEPS", "check_skip_threshold"]
+           "check_integration", "check_substeps", "MAX_SUBSTEPS", "check_skip_threshold",
+           "PREINTEGRATIONS", "is_preintegrated"]
 
-#: The integrations along a ray: ``"sampled"`` (the paper's point samples on the slice planes)
-#: and ``"preintegrated"`` (exact for a piecewise-linear value, see :mod:`vdtf.reference`).
-INTEGRATIONS = ("sampled", "preintegrated")
+#: The integrations along a ray: ``"sampled"`` (the paper's point samples on the slice planes),
+#: ``"preintegrated"`` (exact for a value linear along each piece between voxel planes) and
+#: ``"quadratic"`` (exact for a value quadratic along each piece, through its ends and its
+#: middle); see :func:`vdtf.reference.segments`.
+INTEGRATIONS = ("sampled", "preintegrated", "quadratic")
+#: The integrations that walk the pieces between voxel planes instead of the slice planes.
+PREINTEGRATIONS = ("preintegrated", "quadratic")
 #: Largest ``substeps`` (equal pieces per segment of pre-integration).
 MAX_SUBSTEPS = 64
 
 
 def check_integration(value, name="integration"):
-    """The integration along a ray: ``"sampled"`` or ``"preintegrated"``."""
+    """The integration along a ray: one of :data:`INTEGRATIONS`."""
     return validation.check_choice(value, name, INTEGRATIONS)
+
+
+def is_preintegrated(integration):
+    """Whether ``integration`` walks the pieces between voxel planes (:data:`PREINTEGRATIONS`)."""
+    return integration in PREINTEGRATIONS
 
 
 def check_substeps(value, name="substeps"):
@@ -242,7 +252,7 @@ class Preparation:
     region : PixelRegion or None
         The pixels a histogram covers (``None``: all).
     integration : str
-        ``"sampled"`` or ``"preintegrated"`` (:data:`INTEGRATIONS`).
+        One of :data:`INTEGRATIONS`.
     substeps : int
         Equal pieces per pre-integration segment (1 with ``"sampled"``).
     bins_2d : (int, int) or None
@@ -285,11 +295,12 @@ def prepare(volume, tf, camera, *, bins=256, slices=256, interpolation="linear",
         Image size ``(width, height)`` that overrides the camera's (a renderer's ``size``).
     region : tuple of 4 ints or ndarray of bool, optional
         The pixels to measure, see :func:`check_region`.
-    integration : {"sampled", "preintegrated"}
-        Point samples on the slice planes, or the exact integral of a piecewise-linear value
-        (:func:`vdtf.reference.segments`).
+    integration : {"sampled", "preintegrated", "quadratic"}
+        Point samples on the slice planes, or the exact integral of a value linear
+        (``"preintegrated"``) or quadratic (``"quadratic"``) along each piece between voxel
+        planes (:func:`vdtf.reference.segments`).
     substeps : int
-        With ``"preintegrated"``: each segment between voxel planes and slab boundaries is cut
+        With ``"preintegrated"`` or ``"quadratic"``: each segment between voxel planes and slab boundaries is cut
         into this many equal pieces (>= 1).
 
     Returns

@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from ..sampling import is_preintegrated
 from .bindings import LOCAL_SIZE, STORAGE_BINDINGS, TEXTURE_UNITS
 from .bricks import BRICK, flags_texture
 from .common import gl_region_box, image_from_rows, set_common_uniforms, use_color_table
@@ -118,7 +119,8 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
     gx = (bx1 - bx0 + LOCAL_SIZE - 1) // LOCAL_SIZE
     gy = (by1 - by0 + LOCAL_SIZE - 1) // LOCAL_SIZE
     d = dict(defines, BINS=bins)
-    preint = getattr(prep, "integration", "sampled") == "preintegrated"
+    integration = getattr(prep, "integration", "sampled")
+    preint = is_preintegrated(integration)
     if histogram:
         d["HISTOGRAM"] = 1
         if bins <= SHARED_HIST_MAX_BINS:
@@ -134,14 +136,16 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
     if bare:
         d["BARE"] = 1
     table = None
-    if preint and bare and not histogram and color is None and weights is None \
-            and adjoint is None:
+    if integration == "preintegrated" and bare and not histogram and color is None \
+            and weights is None and adjoint is None:
         # the transmittance alone: one composite per sub-piece from the integral table, exact
         # (images keep the per-bin split: the table's mean colour of a sub-piece leaves out how
         # its front bins hide its back ones, 1.8 % of a pixel's colour at coarse steps)
         table = integral_tables(prep.extinction)
     if preint:
         d["PREINT"] = 1
+        if integration == "quadratic":
+            d["QUADRATIC"] = 1
         if table is not None:
             d["PREINT_TABLE"] = 1
     if skip is not None:

@@ -23,8 +23,8 @@ import numpy as np
 from ..histogram import VisibilityHistogram
 from ..reference import VisibilityGradient, adjoint_weights, dtau_dopacity
 from ..sampling import (bin_table, check_background, check_bins, check_flag,
-                        check_min_transmittance, check_skip_threshold, info_record, prepare,
-                        resolve_colormap)
+                        check_min_transmittance, check_skip_threshold, info_record,
+                        is_preintegrated, prepare, resolve_colormap)
 from ..volume import Volume
 from .bricks import brick_grid, skipped_fraction, visible_bricks
 from .compute_pass import run_compute
@@ -444,7 +444,7 @@ class Renderer:
         if not isinstance(method, str) or method not in HISTOGRAM_METHODS:
             raise ValueError(f"method must be one of {HISTOGRAM_METHODS}, got {method!r}")
         if method == "auto":
-            method = "compute" if integration == "preintegrated" else self.auto_method()
+            method = "compute" if is_preintegrated(integration) else self.auto_method()
         prep, tex, defines = self._prepare(volume, tf, camera, bins, slices, interpolation,
                                            opacity_unit, region, integration, substeps)
         skip = self._skip_flags(prep, tex, skip_threshold)
