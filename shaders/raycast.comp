@@ -17,6 +17,8 @@
 //   SKIP       empty-space skipping: leave out the samples (pieces) in bricks flagged 0
 //   PREINT     integration="preintegrated": walk the pieces of common.glsl's Walk instead of
 //              the slice planes (WEIGHTS then stores the depth where the walk ended)
+//   QUADRATIC  with PREINT (integration="quadratic"): the value quadratic along each sub-piece
+//              (common.glsl); never with PREINT_TABLE
 //   PREINT_TABLE  with PREINT and BARE (the transmittance alone): a sub-piece composites as
 //              one sample whose optical depth comes from the integral table of the extinction,
 //              exactly what the per-bin split sums. (Images and histograms split: a table could

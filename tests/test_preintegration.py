@@ -1,5 +1,6 @@
 """``integration="preintegrated"``: the exact integral of a piecewise-linear value through the
-bin table (vdtf.reference.segments), its image, its adjoint gradient, and its checks."""
+bin table (vdtf.reference.segments), its image, its adjoint gradient, and its checks; and
+``integration="quadratic"``, the same for a value quadratic along each piece."""
 
 import numpy as np
 import pytest
@@ -40,22 +41,24 @@ def pixels_hit(img):
     return int((img[..., 3] > 0).sum())
 
 
+@pytest.mark.parametrize("integration", ["preintegrated", "quadratic"])
 @pytest.mark.parametrize("slices", [1, 3, 7, 64, 200])
-def test_linear_ramp_face_on_matches_the_analytic_integral(slices):
+def test_linear_ramp_face_on_matches_the_analytic_integral(slices, integration):
     # The eye sits on +x, so each ray runs from x = 8 (v' = 1) to x = 0 (v' = 0): it crosses
     # the bins N-1 .. 0 in turn, spending (NX - 1)/N voxels (u = 1) in each, whatever the slices.
+    # A linear value is its own quadratic, so "quadratic" is exact here too.
     vol, cam = ramp_volume(), ramp_camera()
     expected = analytic([(b, (NX - 1) / N) for b in range(N - 1, -1, -1)])
     vh = R.visibility_histogram(vol, OPACITY, cam, bins=N, slices=slices,
-                                integration="preintegrated")
-    img = R.render(vol, OPACITY, cam, bins=N, slices=slices, integration="preintegrated",
+                                integration=integration)
+    img = R.render(vol, OPACITY, cam, bins=N, slices=slices, integration=integration,
                    min_transmittance=0.0)
     npix = pixels_hit(img)
     assert npix > 0
     np.testing.assert_allclose(vh.values / npix, expected, rtol=1e-12, atol=1e-15)
     # the image's alpha is the VH's total (docs/design.md §2), every hit pixel the same
     assert img[..., 3].sum() == pytest.approx(vh.values.sum(), rel=1e-12)
-    assert vh.info["integration"] == "preintegrated"
+    assert vh.info["integration"] == integration
 
 
 def test_sampled_ramp_is_not_exact_at_few_slices():
@@ -85,15 +88,16 @@ def test_nearest_ramp_is_piecewise_constant_and_exact(slices):
     np.testing.assert_allclose(vh.values / npix, expected, rtol=1e-12, atol=1e-15)
 
 
-@pytest.mark.parametrize("interpolation,substeps", [("linear", 1), ("linear", 3),
-                                                    ("nearest", 1)])
-def test_adjoint_gradient_matches_central_differences(interpolation, substeps):
+@pytest.mark.parametrize("interpolation,substeps,integration", [
+    ("linear", 1, "preintegrated"), ("linear", 3, "preintegrated"),
+    ("nearest", 1, "preintegrated"), ("linear", 1, "quadratic"), ("linear", 2, "quadratic")])
+def test_adjoint_gradient_matches_central_differences(interpolation, substeps, integration):
     rng = np.random.default_rng(1)
     vol = vdtf.Volume(rng.random((5, 6, 7)))
     a = rng.uniform(0.05, 0.5, 12)
     imp = rng.random(12)
     cam = vdtf.Camera.orbit(35, 25, size=(8, 8))
-    kw = dict(bins=12, slices=9, interpolation=interpolation, integration="preintegrated",
+    kw = dict(bins=12, slices=9, interpolation=interpolation, integration=integration,
               substeps=substeps)
     g = R.visibility_gradient(vol, a, cam, imp, **kw)
 
@@ -192,18 +196,19 @@ def rel_l1(a, b):
     return float(np.abs(np.asarray(a) - np.asarray(b)).sum() / np.abs(b).sum())
 
 
+@pytest.mark.parametrize("integration", ["preintegrated", "quadratic"])
 @pytest.mark.parametrize("interpolation,tol", [("nearest", 1e-4), ("linear", 1e-3)])
 @pytest.mark.parametrize("projection", ["perspective", "orthographic"])
-def test_gpu_matches_the_reference(renderer, interpolation, tol, projection):
+def test_gpu_matches_the_reference(renderer, interpolation, tol, projection, integration):
     vol = smooth_volume()
     tf = vdtf.GaussianMixture([0.4, 0.6], [0.05, 0.02], [0.3, 0.8])
     cam = vdtf.Camera.orbit(35, 25, projection=projection, size=(24, 24))
-    kw = dict(bins=96, slices=20, interpolation=interpolation, integration="preintegrated",
+    kw = dict(bins=96, slices=20, interpolation=interpolation, integration=integration,
               substeps=2)
     vh = renderer.visibility_histogram(vol, tf, cam, method="compute", **kw)
     ref = R.visibility_histogram(vol, tf, cam, **kw)
     assert rel_l1(vh.values, ref.values) <= tol
-    assert vh.info["integration"] == "preintegrated"
+    assert vh.info["integration"] == integration
     img = renderer.render(vol, tf, cam, min_transmittance=0.0, **kw)
     np.testing.assert_allclose(img, R.render(vol, tf, cam, min_transmittance=0.0, **kw),
                                atol=tol)
@@ -216,12 +221,13 @@ def test_gpu_matches_the_reference(renderer, interpolation, tol, projection):
     np.testing.assert_allclose(t, R.transmittance(vol, tf, cam, **kw), atol=tol)
 
 
-def test_gpu_ramp_is_exact_and_opaque_rays_stop(renderer):
+@pytest.mark.parametrize("integration", ["preintegrated", "quadratic"])
+def test_gpu_ramp_is_exact_and_opaque_rays_stop(renderer, integration):
     vol, cam = ramp_volume(), ramp_camera()
     expected = analytic([(b, (NX - 1) / N) for b in range(N - 1, -1, -1)])
     for slices in (1, 7):
         vh = renderer.visibility_histogram(vol, OPACITY, cam, bins=N, slices=slices,
-                                           integration="preintegrated")
+                                           integration=integration)
         npix = pixels_hit(R.render(vol, OPACITY, cam, bins=N, slices=2, min_transmittance=0.0))
         np.testing.assert_allclose(vh.values / npix, expected, rtol=1e-5, atol=1e-7)
     # an opaque bin half way: the histogram, the adjoint (which walks back from where the
@@ -229,22 +235,23 @@ def test_gpu_ramp_is_exact_and_opaque_rays_stop(renderer):
     a = OPACITY.copy()
     a[8] = 1.0
     imp = np.linspace(1.0, 0.0, N)
-    kw = dict(bins=N, slices=5, integration="preintegrated")
+    kw = dict(bins=N, slices=5, integration=integration)
     g = renderer.visibility_gradient(vol, a, cam, imp, **kw)
     gr = R.visibility_gradient(vol, a, cam, imp, **kw)
     assert rel_l1(g.histogram.values, gr.histogram.values) <= 1e-5
     assert rel_l1(g.grad_opacity, gr.grad_opacity) <= 1e-4
 
 
+@pytest.mark.parametrize("integration", ["preintegrated", "quadratic"])
 @pytest.mark.parametrize("method", ["scatter", "gather"])
-def test_slice_methods_refuse_preintegration(renderer, method):
+def test_slice_methods_refuse_preintegration(renderer, method, integration):
     vol, cam = ramp_volume(), ramp_camera()
     with pytest.raises(ValueError, match="method='compute'"):
         renderer.visibility_histogram(vol, OPACITY, cam, bins=N, slices=4, method=method,
-                                      integration="preintegrated")
+                                      integration=integration)
     with pytest.raises(ValueError, match="method='compute'"):
         renderer.render(vol, OPACITY, cam, bins=N, slices=4, method="slices",
-                        integration="preintegrated")
+                        integration=integration)
 
 
 def test_cli_integration_option(tmp_path, capsys):

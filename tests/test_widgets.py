@@ -347,13 +347,15 @@ def test_shade_box_shades_the_image_only(editor):
                                **KW)
 
 
-def test_integration_menu_drives_every_pass_and_the_optimizer(editor):
+@pytest.mark.parametrize("integration", ["preintegrated", "quadratic"])
+def test_integration_menu_drives_every_pass_and_the_optimizer(editor, integration):
     # the menu switches the image, the VH (and a region's) and the optimizer to the
     # pre-integrated integration: what the reference gives for the same keywords
     assert editor.integration.value == "sampled"
+    assert list(editor.integration.options) == ["sampled", "preintegrated", "quadratic"]
     editor.region = (4, 4, 20, 20)
-    editor.integration.value = "preintegrated"
-    kw = dict(bins=32, slices=24, integration="preintegrated")
+    editor.integration.value = integration
+    kw = dict(bins=32, slices=24, integration=integration)
     ref = vdtf.reference.visibility_histogram(editor.volume, editor.tf, editor.camera, **kw)
     np.testing.assert_allclose(editor.vh.values, ref.values, rtol=1e-9, atol=1e-12)
     sampled = vdtf.reference.visibility_histogram(editor.volume, editor.tf, editor.camera,

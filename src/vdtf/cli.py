@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .presets import DEMO_TF, GENERIC_TF, default_tf  # the presets live in vdtf.presets
+from .sampling import INTEGRATIONS
 
 __all__ = ["main", "default_tf", "load_volume", "build_parser", "DEMO_TF"]
 
@@ -746,11 +747,11 @@ def build_parser():
                        help=f"histogram bins and TF table size (default {bins}); NVxNG (e.g. "
                             f"256x64): value × gradient-magnitude bins, a 2D histogram "
                             f"(render, histogram and optimize)")
-        g.add_argument("--integration", choices=("sampled", "preintegrated"),
-                       default="sampled",
+        g.add_argument("--integration", choices=INTEGRATIONS, default="sampled",
                        help="'sampled': point samples on the slices (the paper's); "
-                            "'preintegrated': the exact integral between voxel planes "
-                            "(default sampled)")
+                            "'preintegrated': the exact integral between voxel planes of a "
+                            "value linear there; 'quadratic': of a value quadratic there, "
+                            "through each piece's middle (default sampled)")
         g.add_argument("--renderer", choices=("auto", "gpu", "reference"), default="auto",
                        help="'gpu': OpenGL (headless EGL), 'reference': the exact numpy "
                             "renderer, 'auto': the GPU if it works, else the reference "

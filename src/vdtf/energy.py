@@ -514,7 +514,7 @@ class Objective:
         bells without a visibility target.
     view_weights : sequence of float, optional
         ``ω_v`` of several views (default equal).
-    integration : {"sampled", "preintegrated"}
+    integration : {"sampled", "preintegrated", "quadratic"}
         Passed to the backend (:func:`vdtf.reference.visibility_histogram`).
 
     Attributes
@@ -923,7 +923,7 @@ def evaluate(volume, tf, camera, *, renderer=None, target=None, importance=None,
         visibility target; ``None``/``False`` turns it off (the paper's plain E_V).
     view_weights : sequence of float, optional
         Weights of several views (default equal), normalized to sum 1.
-    integration : {"sampled", "preintegrated"}
+    integration : {"sampled", "preintegrated", "quadratic"}
         How the backend integrates along the rays (:func:`vdtf.reference.visibility_histogram`).
 
     Returns

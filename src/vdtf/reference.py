@@ -532,12 +532,14 @@ def visibility_histogram(volume, tf, camera, *, bins=256, slices=256, interpolat
         :func:`render` returns (``img[y0:y1, x0:x1]``), or a boolean mask shaped like the
         image. Rays of other pixels are not sampled. The VHs of a partition of the image sum
         to the whole image's VH. See :func:`vdtf.sampling.check_region`.
-    integration : {"sampled", "preintegrated"}
+    integration : {"sampled", "preintegrated", "quadratic"}
         ``"sampled"`` (default, the paper's method): point samples on the slice planes.
         ``"preintegrated"``: the exact integral through the bin table of a value taken
         piecewise linear between voxel planes and slab boundaries (:func:`segments`).
+        ``"quadratic"``: the same for a value quadratic along each piece, through its ends
+        and its middle (one interpolation more a piece, far more accurate).
     substeps : int
-        With ``"preintegrated"``, equal pieces per segment (>= 1).
+        With ``"preintegrated"`` or ``"quadratic"``, equal pieces per segment (>= 1).
 
     Returns
     -------
@@ -596,12 +598,14 @@ def render(volume, tf, camera, *, slices=256, colormap=None, bins=256, interpola
         Early ray termination: a ray stops once its transmittance is at most this, so each
         pixel's alpha falls short of the full sum by at most ``min_transmittance``
         (0: composite every sample; histograms never stop early).
-    integration : {"sampled", "preintegrated"}
+    integration : {"sampled", "preintegrated", "quadratic"}
         ``"sampled"`` (default, the paper's method): point samples on the slice planes.
         ``"preintegrated"``: the exact integral through the bin table of a value taken
         piecewise linear between voxel planes and slab boundaries (:func:`segments`).
+        ``"quadratic"``: the same for a value quadratic along each piece, through its ends
+        and its middle (one interpolation more a piece, far more accurate).
     substeps : int
-        With ``"preintegrated"``, equal pieces per segment (>= 1).
+        With ``"preintegrated"`` or ``"quadratic"``, equal pieces per segment (>= 1).
     """
     from .transfer import colormap_table
 
@@ -657,12 +661,14 @@ def visibility_gradient(volume, tf, camera, importance, *, normalized=True, bins
         Use the normalized VH (``VH/Σ VH``, the paper's E_V) or the raw VH.
     region : (x0, y0, x1, y1) or ndarray of bool, optional
         The value and gradient of the region's VH only, as in :func:`visibility_histogram`.
-    integration : {"sampled", "preintegrated"}
+    integration : {"sampled", "preintegrated", "quadratic"}
         ``"sampled"`` (default, the paper's method): point samples on the slice planes.
         ``"preintegrated"``: the exact integral through the bin table of a value taken
         piecewise linear between voxel planes and slab boundaries (:func:`segments`).
+        ``"quadratic"``: the same for a value quadratic along each piece, through its ends
+        and its middle (one interpolation more a piece, far more accurate).
     substeps : int
-        With ``"preintegrated"``, equal pieces per segment (>= 1).
+        With ``"preintegrated"`` or ``"quadratic"``, equal pieces per segment (>= 1).
 
     Returns
     -------

@@ -32,6 +32,7 @@ from .transfer import GaussianMixture
 from .backend import open_renderer
 from .backend import render as _render
 from .backend import visibility_histogram as _histogram
+from .sampling import INTEGRATIONS
 from .volume import Volume
 from .validation import check_color
 
@@ -348,10 +349,11 @@ class TransferFunctionEditor(_Lifetime):
     shading : bool, optional
         Start with the headlight shading of ``render(..., shading=True)`` on (the "shade"
         box; about 3× the render time on llvmpipe, so off by default).
-    integration : {"sampled", "preintegrated"}, optional
+    integration : {"sampled", "preintegrated", "quadratic"}, optional
         How the image, the VH and the optimizer integrate along the rays (the
         ``integration`` keyword of :meth:`vdtf.Renderer.render`; the "integration" menu).
-        ``"preintegrated"`` takes no rings from narrow bells at few slices.
+        ``"preintegrated"`` and ``"quadratic"`` take no rings from narrow bells at few
+        slices.
 
     Attributes
     ----------
@@ -367,8 +369,9 @@ class TransferFunctionEditor(_Lifetime):
     shade : ipywidgets.Checkbox
         Headlight shading of the image (the VH does not depend on it).
     integration : ipywidgets.Dropdown
-        ``"sampled"`` (point samples on the slices, the paper's) or ``"preintegrated"``
-        (exact between voxel planes); every pass and the optimizer use it.
+        ``"sampled"`` (point samples on the slices, the paper's), ``"preintegrated"`` or
+        ``"quadratic"`` (exact between voxel planes for a value linear or quadratic there);
+        every pass and the optimizer use it.
     betas : tuple of 3 ipywidgets.FloatSlider
         β1, β2, β3 of paper eq. 8.
     method, fit : ipywidgets.Dropdown
@@ -488,7 +491,7 @@ class TransferFunctionEditor(_Lifetime):
                                                       "not change)")
         self.shade.add_class("vdtf-shade")
         self.shade.observe(lambda _c: self.update(), names="value")
-        self.integration = w.Dropdown(options=["sampled", "preintegrated"], value=integration,
+        self.integration = w.Dropdown(options=list(INTEGRATIONS), value=integration,
                                       description="integration")
         self.integration.add_class("vdtf-integration")
         self.integration.observe(lambda _c: self.update(), names="value")

@@ -1,7 +1,8 @@
 """The single-pass compute path: ``shaders/raycast.comp``, one invocation per pixel walking the
 slice planes of the plan (the same samples as the slice passes), or, with
-``integration="preintegrated"``, the pieces of :func:`vdtf.reference.segments` (the walk of
-``common.glsl``: segments between slab boundaries and voxel planes, split per bin).
+``integration="preintegrated"`` or ``"quadratic"``, the pieces of
+:func:`vdtf.reference.segments` (the walk of ``common.glsl``: segments between slab boundaries
+and voxel planes, split per bin).
 
 One dispatch gives any of: the visibility histogram (96-bit fixed point, exact and
 deterministic), the image, the per-pixel sums for the adjoint, the adjoint's gradient
@@ -140,7 +141,8 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
             and weights is None and adjoint is None:
         # the transmittance alone: one composite per sub-piece from the integral table, exact
         # (images keep the per-bin split: the table's mean colour of a sub-piece leaves out how
-        # its front bins hide its back ones, 1.8 % of a pixel's colour at coarse steps)
+        # its front bins hide its back ones, 1.8 % of a pixel's colour at coarse steps). The
+        # table holds the integral over a linear run of the value only: "quadratic" splits.
         table = integral_tables(prep.extinction)
     if preint:
         d["PREINT"] = 1

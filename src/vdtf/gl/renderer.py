@@ -423,9 +423,10 @@ class Renderer:
             work: the compute pass is dispatched over the region's box only, the slice
             polygons are clipped to it, and the shaders skip pixels outside the mask. The VHs
             of a partition of the image sum to the whole image's VH.
-        integration : {"sampled", "preintegrated"}
-            As :func:`vdtf.reference.visibility_histogram`; ``"preintegrated"`` runs on the
-            compute pass only (``"auto"`` then picks it; ``"scatter"`` and ``"gather"`` raise).
+        integration : {"sampled", "preintegrated", "quadratic"}
+            As :func:`vdtf.reference.visibility_histogram`; ``"preintegrated"`` and
+            ``"quadratic"`` run on the compute pass only (``"auto"`` then picks it;
+            ``"scatter"`` and ``"gather"`` raise).
         substeps : int
             Equal pieces per pre-integration segment.
         skip_threshold : float
@@ -489,7 +490,8 @@ class Renderer:
         reference's in samples near bin edges.
         ``"shader"`` (default) interpolates exactly as :func:`vdtf.reference.render` and as
         every histogram pass does. ``integration`` and ``substeps`` as
-        :func:`vdtf.reference.render` (``"preintegrated"`` on the compute pass only).
+        :func:`vdtf.reference.render` (``"preintegrated"`` and ``"quadratic"`` on the compute
+        pass only).
         ``skip_threshold`` as :meth:`visibility_histogram` (the compute pass only).
         """
         from ..transfer import colormap_table
@@ -555,7 +557,7 @@ class Renderer:
         The weights ``w`` are :func:`vdtf.reference.adjoint_weights`'s, as on the reference.
         ``region`` restricts both passes to a region's pixels, as in
         :meth:`visibility_histogram`. ``integration`` and ``substeps`` as there; with
-        ``"preintegrated"`` both passes walk the pieces, the adjoint back from the end of the
+        ``"preintegrated"`` or ``"quadratic"`` both passes walk the pieces, the adjoint back from the end of the
         forward walk's last segment. Nothing is skipped here: a bin of tiny opacity can have a
         large derivative ``∂V/∂A[b]``, which skipping its samples would drop.
         """

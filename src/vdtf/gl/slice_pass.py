@@ -29,8 +29,8 @@ _REDUCE_FACTOR = 16
 
 
 def _sampled_only(prep, method):
-    """The slice passes sample the planes: ``integration="preintegrated"`` is the compute
-    pass's (its pieces have no plane to be drawn on)."""
+    """The slice passes sample the planes: ``integration="preintegrated"`` and
+    ``"quadratic"`` are the compute pass's (their pieces have no plane to be drawn on)."""
     if getattr(prep, "integration", "sampled") != "sampled":
         raise ValueError(f"integration={prep.integration!r} runs on the compute pass only: use "
                          f"method='compute' (or 'auto'), got method={method!r}")

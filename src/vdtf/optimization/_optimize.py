@@ -148,7 +148,7 @@ def optimize(volume, tf0, camera, *, renderer=None, target=None, importance=None
         on to scipy (which warns about keys it does not know).
     bins, slices, interpolation, opacity_unit
         Sampling, passed to the backend.
-    integration : {"sampled", "preintegrated"}
+    integration : {"sampled", "preintegrated", "quadratic"}
         How the backend integrates along the rays (:func:`vdtf.reference.visibility_histogram`).
 
     Returns
