@@ -16,13 +16,13 @@ Writes ``benchmarks/results/vh_error_vs_time.csv``, ``…_ratios.csv`` and a log
 **Both integrations** (``vh_integration.csv``, ``vh_integration.png``, and a markdown table for
 docs/benchmarks.md): on the compute path, for wide (σ = 0.05) and narrow (σ = 0.013) bells,
 ``integration="sampled"`` at 0.25 … 128 samples per voxel of depth and
-``integration="preintegrated"`` with ``substeps`` 1 … 8 (its "samples per voxel" are the
-segments per voxel of path: the voxel planes a ray crosses per voxel, ``Σ_i |f_i|·u/s_i`` for the
-view direction ``f``, times the substeps, plus the slab boundaries), each timed and measured
-against a converged VH (pre-integration with 16 substeps, itself compared with point sampling
-at 8192 slices). For each pre-integrated point the table gives the samples
-per voxel that point sampling needs for the same error (log-log interpolation of its curve) and
-the time it takes there.
+``integration="preintegrated"`` and ``"quadratic"`` with ``substeps`` 1 … 8 (their "samples per
+voxel" are the segments per voxel of path: the voxel planes a ray crosses per voxel,
+``Σ_i |f_i|·u/s_i`` for the view direction ``f``, times the substeps, plus the slab boundaries;
+a quadratic piece interpolates twice), each timed and measured against a converged VH
+(``"quadratic"`` with 16 substeps, itself compared with point sampling at 8192 slices). For each
+pre-integrated point the table gives the samples per voxel that point sampling needs for the
+same error (log-log interpolation of its curve) and the time it takes there.
 
 Usage::
 
@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import statistics
 import sys
 import time
@@ -182,6 +183,7 @@ def main(argv=None):
 
 SPV = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)
 SUBSTEPS = (1, 2, 4, 8)
+PREINTEGRATIONS = ("preintegrated", "quadratic")
 WIDTHS = {"wide": 0.05, "narrow": 0.013}
 
 
@@ -216,26 +218,25 @@ def integration_study(rnd, args):
             tf = study_tf(name, sigma)
             kw = dict(bins=args.bins, method="compute")
             conv = rnd.visibility_histogram(vol, tf, cam, slices=1,
-                                            integration="preintegrated", substeps=16, **kw)
+                                            integration="quadratic", substeps=16, **kw)
             conv_n = conv.normalized()
             fine = rnd.visibility_histogram(vol, tf, cam, slices=args.study_converged, **kw)
             print(f"\nintegration study, {name}, {width} bells (sigma {sigma}), {size}² px, "
                   f"{depth:.0f} voxels deep, {planes:.2f} voxel planes per voxel of path; "
-                  f"converged (pre-integrated, 16 substeps) vs {args.study_converged} point "
+                  f"converged (quadratic, 16 substeps) vs {args.study_converged} point "
                   f"samples: L1 {l1(fine.normalized(), conv_n):.2e}")
             print(f"{'integration':>14} {'spv':>6} {'time [s]':>9} {'error':>9}")
-            pts = {"sampled": [], "preintegrated": []}
+            pts = {"sampled": [], "preintegrated": [], "quadratic": []}
             for spv in SPV:
                 slices = max(1, int(round(spv * depth)))
                 t, vh = timed(lambda: rnd.visibility_histogram(vol, tf, cam, slices=slices,
                                                                **kw), args.repeats)
                 pts["sampled"].append((slices / depth, t, l1(vh.normalized(), conv_n)))
-            for m in SUBSTEPS:
+            for m, integ in itertools.product(SUBSTEPS, PREINTEGRATIONS):
                 t, vh = timed(lambda: rnd.visibility_histogram(
-                    vol, tf, cam, slices=1, integration="preintegrated", substeps=m, **kw),
+                    vol, tf, cam, slices=1, integration=integ, substeps=m, **kw),
                     args.repeats)
-                pts["preintegrated"].append((planes * m + 1.0 / depth, t,
-                                             l1(vh.normalized(), conv_n)))
+                pts[integ].append((planes * m + 1.0 / depth, t, l1(vh.normalized(), conv_n)))
             for integ, p in pts.items():
                 for spv, t, err in p:
                     out_rows.append(dict(dataset=name, bells=width, sigma=sigma,
@@ -243,7 +244,7 @@ def integration_study(rnd, args):
                                          error=err))
                     print(f"{integ:>14} {spv:>6.2f} {t:>9.4f} {err:>9.2e}")
             s_spv, s_t, s_err = zip(*pts["sampled"])
-            for spv, t, err in pts["preintegrated"]:
+            for integ, spv, t, err in [(i, *p) for i in PREINTEGRATIONS for p in pts[i]]:
                 need = _interp_loglog(s_spv, s_err, err)
                 t_need = None if need is None else _interp_loglog_time(s_spv, s_t, need)
                 # point sampling's error at the same time (log-log along its time axis; None
@@ -254,7 +255,8 @@ def integration_study(rnd, args):
                 if ts[0] <= t <= ts[-1]:
                     e_same = float(np.exp(np.interp(np.log(t), np.log(ts),
                                                     np.log(np.maximum(es, 1e-300)))))
-                table.append(dict(dataset=name, bells=width, spv=spv, error=err, seconds=t,
+                table.append(dict(dataset=name, bells=width, integration=integ, spv=spv,
+                                  error=err, seconds=t,
                                   sampled_spv=need, sampled_seconds=t_need,
                                   sampled_error_same_time=e_same))
     if not out_rows:
@@ -264,10 +266,10 @@ def integration_study(rnd, args):
         w.writeheader()
         w.writerows(out_rows)
     print("\npre-integration against point sampling at equal error (compute path):")
-    print("| data | bells | pre-integrated spv | error | time [ms] | sampled spv for that "
+    print("| data | bells | integration | spv | error | time [ms] | sampled spv for that "
           "error | samples ratio | sampled time [ms] | time ratio | sampled error at equal "
           "time |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for x in table:
         if x["sampled_spv"] is None:
             srows = _rows_of(out_rows, x, "sampled")
@@ -284,7 +286,8 @@ def integration_study(rnd, args):
                      f"{x['sampled_seconds'] / x['seconds']:.2f}×"]
         e_same = x["sampled_error_same_time"]
         cells.append("-" if e_same is None else f"{e_same:.2e}")
-        print(f"| {x['dataset']} | {x['bells']} | {x['spv']:.2f} | {x['error']:.2e} | "
+        print(f"| {x['dataset']} | {x['bells']} | {x['integration']} | {x['spv']:.2f} | "
+              f"{x['error']:.2e} | "
               f"{1e3 * x['seconds']:.1f} | " + " | ".join(cells) + " |")
     plot_study(out_rows, args.output / "vh_integration.png")
 
@@ -309,7 +312,7 @@ def plot_study(rows, path):
     keys = sorted({(r["dataset"], r["bells"]) for r in rows})
     fig, axes = plt.subplots(2, len(keys), figsize=(4.2 * len(keys), 7), squeeze=False)
     for j, (name, bells) in enumerate(keys):
-        for integ, style in (("sampled", "o-"), ("preintegrated", "s-")):
+        for integ, style in (("sampled", "o-"), ("preintegrated", "s-"), ("quadratic", "^-")):
             pts = [(r["samples_per_voxel"], r["seconds"], max(r["error"], 1e-9)) for r in rows
                    if r["dataset"] == name and r["bells"] == bells and r["integration"] == integ]
             spv, t, e = zip(*pts)

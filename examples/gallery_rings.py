@@ -4,11 +4,12 @@ With narrow bells (σ ≤ 0.02) a bell covers only a few of the tooth's 8-bit va
 samples 256 slices apart land on either side of it and the enamel shows rings, one per slice
 where the sampled value crosses the bell. ``integration="preintegrated"`` integrates the bin
 table exactly along each piece of the ray between voxel planes and slice boundaries (design §2),
-so at the same 256 slices the rings go. Both images are compared with point sampling at
+so at the same 256 slices the rings go; ``integration="quadratic"`` takes the value quadratic
+along each piece, through its middle. The images are compared with point sampling at
 ``--converged`` slices (4096 by default), the converged image: the error is the mean absolute
 difference of the premultiplied RGBA over all pixels, and the RMS.
 
-Writes ``tooth_rings.png``: the three renderings, with a crop of the enamel under each.
+Writes ``tooth_rings.png``: the four renderings, with a crop of the enamel under each.
 
 Run from the repository root::
 
@@ -59,24 +60,28 @@ def main(argv=None):
         "preintegrated": engine.render(vol, NARROW, cam, slices=args.slices,
                                        integration="preintegrated", substeps=args.substeps,
                                        **kw),
+        "quadratic": engine.render(vol, NARROW, cam, slices=args.slices,
+                                   integration="quadratic", substeps=args.substeps, **kw),
         "converged": engine.render(vol, NARROW, cam, slices=args.converged, **kw),
     }
-    errs = {k: image_errors(images[k], images["converged"]) for k in ("sampled", "preintegrated")}
+    errs = {k: image_errors(images[k], images["converged"])
+            for k in ("sampled", "preintegrated", "quadratic")}
     for k, (mae, rms) in errs.items():
         print(f"{k:>14} at {args.slices} slices: mean |error| {mae:.2e}, RMS {rms:.2e} "
               f"against {args.converged} point-sampled slices")
 
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(12, 8.6), dpi=100, facecolor="black")
+    fig = Figure(figsize=(16, 8.6), dpi=100, facecolor="black")
     h = args.size
     y0, y1, x0, x1 = int(0.12 * h), int(0.42 * h), int(0.3 * h), int(0.6 * h)   # the enamel
     titles = {"sampled": f"point sampling, {args.slices} slices",
               "preintegrated": f"pre-integrated, {args.slices} slices",
+              "quadratic": f"quadratic, {args.slices} slices",
               "converged": f"point sampling, {args.converged} slices"}
-    for k, name in enumerate(("sampled", "preintegrated", "converged")):
+    for k, name in enumerate(("sampled", "preintegrated", "quadratic", "converged")):
         rgb = vdtf.plot.composite(images[name], (0, 0, 0))
-        ax = fig.add_axes([k / 3 + 0.005, 0.36, 1 / 3 - 0.01, 0.56])
+        ax = fig.add_axes([k / 4 + 0.005, 0.36, 1 / 4 - 0.01, 0.56])
         ax.imshow(rgb, interpolation="nearest")
         ax.add_patch(matplotlib.patches.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False,
                                                   edgecolor="white", lw=0.8))
@@ -87,7 +92,7 @@ def main(argv=None):
         else:
             sub += "\n(the converged image)"
         ax.set_title(sub, color="white", fontsize=10)
-        ax = fig.add_axes([k / 3 + 0.03, 0.01, 1 / 3 - 0.06, 0.33])
+        ax = fig.add_axes([k / 4 + 0.02, 0.01, 1 / 4 - 0.04, 0.33])
         ax.imshow(rgb[y0:y1, x0:x1], interpolation="nearest")
         ax.set_axis_off()
     fig.suptitle("tooth, narrow bells (σ = 0.015): rings from point sampling, gone with "

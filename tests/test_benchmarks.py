@@ -76,13 +76,14 @@ def test_pyvista_coexist_writes_its_tables(tmp_path, gl_context):
     assert (tmp_path / "pyvista_coexist.txt").stat().st_size > 0
 
 
-def test_integration_study_tabulates_both_integrations(tmp_path, gl_context):
+def test_integration_study_tabulates_every_integration(tmp_path, gl_context):
     text = _run("vh_error_vs_time.py", "--only-study", "--study-size", "8",
                 "--study-converged", "64", "--repeats", "1", "--output", str(tmp_path))
     assert "pre-integration against point sampling" in text
+    assert "| quadratic |" in text and "| preintegrated |" in text
     with open(tmp_path / "vh_integration.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert {r["integration"] for r in rows} == {"sampled", "preintegrated"}
+    assert {r["integration"] for r in rows} == {"sampled", "preintegrated", "quadratic"}
     assert {r["bells"] for r in rows} == {"wide", "narrow"}
     assert (tmp_path / "vh_integration.png").stat().st_size > 0
 
