@@ -65,7 +65,35 @@ def scene():
     return vol, cam
 
 
-@pytest.mark.parametrize("integration", ["sampled", "preintegrated"])
+def test_a_quadratic_piece_overshoots_its_range_by_an_eighth_at_most():
+    # the bound behind widen=1/8 (bricks.py): the quadratic through values in [m, M] at
+    # t = 0, 1/2, 1 stays within an eighth of M - m of that range, and (0, 1, 1) reaches it
+    rng = np.random.default_rng(3)
+    t = np.linspace(0.0, 1.0, 2001)
+    v = rng.random((5000, 3))
+    v[:4] = [[0, 1, 1], [1, 1, 0], [1, 0, 0], [0.5, 0.5, 0.5]]
+    q = (v[:, :1] * (1 - t) * (1 - 2 * t) + v[:, 1:2] * 4 * t * (1 - t)
+         + v[:, 2:] * t * (2 * t - 1))
+    m, big = v.min(axis=1), v.max(axis=1)
+    out = np.maximum(q.max(axis=1) - big, m - q.min(axis=1))
+    flat = big == m
+    assert np.all(np.abs(out[flat]) <= 1e-15)   # a constant stays itself
+    over = out[~flat] / (big - m)[~flat]
+    assert over.max() <= 0.125 + 1e-12
+    assert over[0] == pytest.approx(0.125) and over[2] == pytest.approx(0.125)
+
+
+def test_widened_ranges_keep_the_bricks_a_quadratic_can_reach():
+    d = np.arange(18.0)[None, None, :].repeat(2, 0).repeat(2, 1)
+    vol = vdtf.Volume(d)
+    g = brick_grid(vol)
+    a = np.zeros(18)
+    a[11] = 0.5   # brick 0 holds 0 .. 9: bins up to 10 with the rounding bin, 11 only widened
+    assert visible_bricks(g, vol, a, 0.1).ravel().tolist()[0] == 0
+    assert visible_bricks(g, vol, a, 0.1, widen=0.125).ravel().tolist()[0] == 1
+
+
+@pytest.mark.parametrize("integration", ["sampled", "preintegrated", "quadratic"])
 def test_threshold_zero_and_nothing_skippable_are_bit_identical(renderer, integration):
     vol, cam = scene()
     tf = vdtf.GaussianMixture([0.5, 0.9], [0.05, 0.05], [0.3, 0.8])
@@ -87,7 +115,7 @@ def test_threshold_zero_and_nothing_skippable_are_bit_identical(renderer, integr
     assert np.array_equal(t, renderer.transmittance(vol, a, cam, skip_threshold=1e-3, **kw))
 
 
-@pytest.mark.parametrize("integration", ["sampled", "preintegrated"])
+@pytest.mark.parametrize("integration", ["sampled", "preintegrated", "quadratic"])
 def test_skipping_stays_within_its_proven_bound(renderer, integration):
     # the background bins get opacity 4e-3, below the threshold 5e-3: their bricks are
     # skipped and the result moves, but by no more than 1 - (1 - t)^(L/u) per pixel

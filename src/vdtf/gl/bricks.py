@@ -28,6 +28,14 @@ the box). ``t = 0`` skips nothing: the passes are then compiled without skipping
 bit-identical results. With ``t = 1e-5`` (the value the speed benchmark uses) and a 256-voxel
 path the image's alpha moves by at most 2.6e-3, below the 8-bit display step 1/255.
 
+With ``integration="quadratic"`` a piece's value is the quadratic through its values at both
+ends and the middle, which lie in the brick's range ``[m, M]``; between them it can leave it, by
+at most ``(M − m)/8``: with the Lagrange weights ``l0 + l1 + l2 = 1`` of the three points,
+``q − m = Σ l_i (v_i − m) ≤ (M − m)·Σ max(l_i, 0)``, and on ``t ≤ 1/2`` (where only ``l2`` is
+negative) ``l0 + l1 = 1 + t·(1 − 2t) ≤ 9/8``, at ``t = 1/4`` (by symmetry the same on the other
+half, and below ``m``). Those passes widen each range by that eighth (``widen=1/8``), and the
+bound above holds for them unchanged.
+
 numpy only, except :func:`flags_texture`.
 """
 
@@ -116,7 +124,7 @@ def brick_grid(volume):
     return BrickGrid(vmin=vmin, vmax=vmax, dims=(vmin.shape[2], vmin.shape[1], vmin.shape[0]))
 
 
-def visible_bricks(grid, volume, opacity, threshold):
+def visible_bricks(grid, volume, opacity, threshold, *, widen=0.0):
     """One byte per brick, ``(nbz, nby, nbx)`` uint8: 1 where a sample may have ``A[b] >=
     threshold`` (the brick must be sampled), 0 where it may be skipped (module docstring).
 
@@ -129,6 +137,9 @@ def visible_bricks(grid, volume, opacity, threshold):
         ``A[b]``.
     threshold : float
         ``skip_threshold``; 0 keeps every brick.
+    widen : float
+        Widen each range by this fraction of its span on both sides before classifying it
+        (``1/8`` for ``integration="quadratic"``, see the module docstring).
     """
     a = np.asarray(opacity, dtype=np.float64)
     n = a.size
@@ -143,8 +154,13 @@ def visible_bricks(grid, volume, opacity, threshold):
             x = np.clip((np.where(empty, lo, v) - lo) * n / span, 0.0, n)
         return np.minimum(np.floor(x).astype(np.int64), n - 1)
 
-    b0 = np.maximum(bin_of(grid.vmin) - 1, 0)
-    b1 = np.minimum(bin_of(grid.vmax) + 1, n - 1)
+    vmin, vmax = grid.vmin, grid.vmax
+    if widen > 0.0:
+        with np.errstate(invalid="ignore", over="ignore"):
+            pad = np.where(empty, 0.0, widen * (vmax - vmin))
+        vmin, vmax = vmin - pad, vmax + pad
+    b0 = np.maximum(bin_of(vmin) - 1, 0)
+    b1 = np.minimum(bin_of(vmax) + 1, n - 1)
     seen = np.concatenate([[0], np.cumsum(a >= threshold)])
     keep = (seen[b1 + 1] - seen[b0] > 0) & ~empty
     return keep.astype(np.uint8)

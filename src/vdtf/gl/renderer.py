@@ -360,7 +360,9 @@ class Renderer:
         if cache is None or cache[0] is not tex or cache[1] != tex.key:
             cache = (tex, tex.key, brick_grid(prep.volume))
             self._brick_cache = cache
-        flags = visible_bricks(cache[2], prep.volume, prep.opacity, threshold)
+        # a quadratic piece may overshoot its brick's range by an eighth of it (bricks.py)
+        widen = 0.125 if prep.integration == "quadratic" else 0.0
+        flags = visible_bricks(cache[2], prep.volume, prep.opacity, threshold, widen=widen)
         # nothing to skip: the pass without skipping is the same and saves the flag fetches
         return None if flags.all() else flags
 
