@@ -254,7 +254,8 @@ def test_slice_methods_refuse_preintegration(renderer, method, integration):
                         integration=integration)
 
 
-def test_cli_integration_option(tmp_path, capsys):
+@pytest.mark.parametrize("integration", ["preintegrated", "quadratic"])
+def test_cli_integration_option(tmp_path, capsys, integration):
     import json
 
     from vdtf import cli
@@ -266,14 +267,14 @@ def test_cli_integration_option(tmp_path, capsys):
     out = tmp_path / "vh.json"
     status = cli.main(["histogram", str(tmp_path / "vol.npy"), "--output", str(out),
                        "--size", "16", "--slices", "8", "--bins", "32",
-                       "--renderer", "reference", "--integration", "preintegrated"])
+                       "--renderer", "reference", "--integration", integration])
     capsys.readouterr()
     assert status == 0
     got = np.array(json.loads(out.read_text())["values"])
     vol = vdtf.Volume(data)
     cam = vdtf.Camera.orbit(30, 20, size=(16, 16))
     want = R.visibility_histogram(vol, default_tf(vol), cam, bins=32, slices=8,
-                                  integration="preintegrated").values
+                                  integration=integration).values
     np.testing.assert_allclose(got, want, rtol=1e-12)
 
 

@@ -2,8 +2,6 @@
 between voxel planes, through its ends and its middle (vdtf.reference.segments). Exact where
 the interpolant is quadratic along the ray; the GPU walk against the reference."""
 
-import json
-
 import numpy as np
 import pytest
 
@@ -155,24 +153,10 @@ def test_gpu_nan_voxels_match_the_reference(renderer):
     assert rel_l1(vh.values, ref.values) <= 1e-5
 
 
-def test_cli_and_energy_take_it(tmp_path, capsys):
-    from vdtf import cli
-    from vdtf.presets import default_tf
-
-    data = bilinear_volume().data.astype(np.float32)
-    np.save(tmp_path / "vol.npy", data)
-    out = tmp_path / "vh.json"
-    status = cli.main(["histogram", str(tmp_path / "vol.npy"), "--output", str(out),
-                       "--size", "16", "--slices", "4", "--bins", "32",
-                       "--renderer", "reference", "--integration", "quadratic"])
-    capsys.readouterr()
-    assert status == 0
-    vol = vdtf.Volume(data)
+def test_energy_takes_it():
+    # (the CLI's --integration quadratic: tests/test_preintegration.py)
+    vol = vdtf.Volume(bilinear_volume().data.astype(np.float32))
     cam = vdtf.Camera.orbit(30, 20, size=(16, 16))
-    want = R.visibility_histogram(vol, default_tf(vol), cam, bins=32, slices=4,
-                                  integration="quadratic").values
-    np.testing.assert_allclose(np.array(json.loads(out.read_text())["values"]), want,
-                               rtol=1e-12)
     tf = vdtf.GaussianMixture([0.3, 0.7], [0.1, 0.1], [0.4, 0.5])
     kw = dict(bins=32, slices=4, integration="quadratic")
     e = vdtf.energy.evaluate(vol, tf, cam, **kw)
