@@ -577,7 +577,6 @@ struct Walk {
     int bin, bin_end, bstep;  // its pieces still to come: bin, bin + bstep, ..., bin_end
 #if QUAD_WALK
     vec4 q;            // (x0, beta, a, x1) of the sub-piece's quadratic, t = 0 at its near end
-    float zlo, zhi;    // the sub-piece's depths at t = 0 and t = 1
     float turn;        // where q turns, in (0, 1); -1 where it does not
     int part;          // the current part: 0 on [0, turn] (or [0, 1]), 1 on [turn, 1]
     float t0, t1;      // its t range
@@ -631,8 +630,6 @@ Walk walk_begin(Ray r, float z0, float z1) {
     w.bstep = 1;
 #if QUAD_WALK
     w.q = vec4(0.0);
-    w.zlo = z0;
-    w.zhi = z0;
     w.turn = -1.0;
     w.part = 0;
     w.t0 = 0.0;
@@ -773,8 +770,6 @@ bool next_subpiece(Ray r, inout Walk w, bool same_segment) {
         float qb = (w.dir > 0.0 ? vb : va) * scale;
         float qm = vm * scale;
         w.q = vec4(qa, 4.0 * qm - 3.0 * qa - qb, 2.0 * (qa - 2.0 * qm + qb), qb);
-        w.zlo = min(za, zb);
-        w.zhi = max(za, zb);
         float turn = w.q.z != 0.0 ? -w.q.y / (2.0 * w.q.z) : -1.0;
         w.turn = (turn > 0.0 && turn < 1.0) ? turn : -1.0;
         set_part(w, (w.dir > 0.0 || w.turn < 0.0) ? 0 : 1);
@@ -807,7 +802,8 @@ bool walk_piece(Ray r, inout Walk w, out int bin, out float ratio, out vec3 pos)
     }
     bin = b;
     ratio = frac * w.len;
-    pos = clamp(r.a + r.g * (w.zlo + t * (w.zhi - w.zlo)), vec3(0.0), vec3(c_dims - 1));
+    float zlo = min(w.za, w.zb), zhi = max(w.za, w.zb);  // t = 0 and t = 1
+    pos = clamp(r.a + r.g * (zlo + t * (zhi - zlo)), vec3(0.0), vec3(c_dims - 1));
     if (b != w.bin_end) return false;
     // the sub-piece's other part, if it has one still to come
     int next = w.dir > 0.0 ? 1 : 0;

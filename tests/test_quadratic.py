@@ -115,13 +115,24 @@ def test_nearest_is_the_same_as_preintegrated():
 
 
 def test_nan_voxels_leave_their_pieces_out():
-    # a NaN at a piece's middle (not only at its ends) empties it, on both backends
-    data = bilinear_volume().data.copy()
+    # the pieces whose ends or middle meet a NaN voxel are left out: what they would have
+    # absorbed is gone, so no pixel's alpha grows, the rays that pass the voxel's cells lose
+    # some, every other ray is as before, and the histogram still sums to the image's alpha
+    clean = bilinear_volume()
+    data = clean.data.copy()
     data[1, 4, 5] = np.nan
     vol = vdtf.Volume(data)
     cam = diagonal_camera(30)
-    vh = R.visibility_histogram(vol, OPACITY, cam, bins=N, slices=3, integration="quadratic")
-    assert np.all(np.isfinite(vh.values)) and vh.total > 0.0
+    kw = dict(bins=N, slices=3, integration="quadratic")
+    vh = R.visibility_histogram(vol, OPACITY, cam, **kw)
+    assert np.all(np.isfinite(vh.values))
+    a_nan = R.render(vol, OPACITY, cam, min_transmittance=0.0, **kw)[..., 3]
+    a_clean = R.render(clean, OPACITY, cam, min_transmittance=0.0, **kw)[..., 3]
+    assert vh.total == pytest.approx(float(a_nan.sum()), rel=1e-12)
+    assert np.all(a_nan <= a_clean + 1e-12)
+    # the rays that miss the NaN's cells are the same to the bit: fewer than half of them change
+    assert (a_clean - a_nan > 1e-6).sum() > 0
+    assert (a_nan != a_clean).sum() < 0.5 * (a_clean > 0).sum()
 
 
 @pytest.mark.parametrize("azimuth", [45, -45])

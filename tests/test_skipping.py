@@ -7,7 +7,8 @@ from scipy.ndimage import gaussian_filter
 
 import vdtf
 from vdtf import reference as R
-from vdtf.gl.bricks import BRICK, brick_grid, skipped_fraction, visible_bricks
+from vdtf.gl.bricks import (BRICK, QUADRATIC_WIDEN, brick_grid, skipped_fraction,
+                             visible_bricks)
 
 
 def brute_ranges(d, lo_v, hi_v):
@@ -79,7 +80,8 @@ def test_a_quadratic_piece_overshoots_its_range_by_an_eighth_at_most():
     flat = big == m
     assert np.all(np.abs(out[flat]) <= 1e-15)   # a constant stays itself
     over = out[~flat] / (big - m)[~flat]
-    assert over.max() <= 0.125 + 1e-12
+    assert QUADRATIC_WIDEN == 0.125
+    assert over.max() <= QUADRATIC_WIDEN + 1e-12
     assert over[0] == pytest.approx(0.125) and over[2] == pytest.approx(0.125)
 
 
@@ -90,7 +92,7 @@ def test_widened_ranges_keep_the_bricks_a_quadratic_can_reach():
     a = np.zeros(18)
     a[11] = 0.5   # brick 0 holds 0 .. 9: bins up to 10 with the rounding bin, 11 only widened
     assert visible_bricks(g, vol, a, 0.1).ravel().tolist()[0] == 0
-    assert visible_bricks(g, vol, a, 0.1, widen=0.125).ravel().tolist()[0] == 1
+    assert visible_bricks(g, vol, a, 0.1, widen=QUADRATIC_WIDEN).ravel().tolist()[0] == 1
 
 
 @pytest.mark.parametrize("integration", ["sampled", "preintegrated", "quadratic"])

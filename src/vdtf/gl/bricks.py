@@ -33,8 +33,8 @@ ends and the middle, which lie in the brick's range ``[m, M]``; between them it 
 at most ``(M − m)/8``: with the Lagrange weights ``l0 + l1 + l2 = 1`` of the three points,
 ``q − m = Σ l_i (v_i − m) ≤ (M − m)·Σ max(l_i, 0)``, and on ``t ≤ 1/2`` (where only ``l2`` is
 negative) ``l0 + l1 = 1 + t·(1 − 2t) ≤ 9/8``, at ``t = 1/4`` (by symmetry the same on the other
-half, and below ``m``). Those passes widen each range by that eighth (``widen=1/8``), and the
-bound above holds for them unchanged.
+half, and below ``m``). Those passes widen each range by that eighth
+(:data:`QUADRATIC_WIDEN`), and the bound above holds for them unchanged.
 
 numpy only, except :func:`flags_texture`.
 """
@@ -45,11 +45,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BRICK", "BrickGrid", "brick_grid", "visible_bricks", "flags_texture",
-           "skipped_fraction"]
+__all__ = ["BRICK", "QUADRATIC_WIDEN", "BrickGrid", "brick_grid", "visible_bricks",
+           "flags_texture", "skipped_fraction"]
 
 #: Brick edge in voxels.
 BRICK = 8
+#: How far a quadratic piece can leave its three values' range, as a fraction of it: the
+#: ``widen`` of :func:`visible_bricks` for ``integration="quadratic"`` (module docstring).
+QUADRATIC_WIDEN = 0.125
 
 
 @dataclass(frozen=True)
@@ -139,7 +142,7 @@ def visible_bricks(grid, volume, opacity, threshold, *, widen=0.0):
         ``skip_threshold``; 0 keeps every brick.
     widen : float
         Widen each range by this fraction of its span on both sides before classifying it
-        (``1/8`` for ``integration="quadratic"``, see the module docstring).
+        (:data:`QUADRATIC_WIDEN` for ``integration="quadratic"``, see the module docstring).
     """
     a = np.asarray(opacity, dtype=np.float64)
     n = a.size

@@ -26,7 +26,7 @@ from ..sampling import (bin_table, check_background, check_bins, check_flag,
                         check_min_transmittance, check_skip_threshold, info_record,
                         is_preintegrated, prepare, resolve_colormap)
 from ..volume import Volume
-from .bricks import brick_grid, skipped_fraction, visible_bricks
+from .bricks import QUADRATIC_WIDEN, brick_grid, skipped_fraction, visible_bricks
 from .compute_pass import run_compute
 from .context import (GLUnavailableError, context_platform, create_context,
                       current_egl_context, default_memory_budget, egl_context)
@@ -360,8 +360,8 @@ class Renderer:
         if cache is None or cache[0] is not tex or cache[1] != tex.key:
             cache = (tex, tex.key, brick_grid(prep.volume))
             self._brick_cache = cache
-        # a quadratic piece may overshoot its brick's range by an eighth of it (bricks.py)
-        widen = 0.125 if prep.integration == "quadratic" else 0.0
+        # a quadratic piece may overshoot its brick's range (bricks.py)
+        widen = QUADRATIC_WIDEN if prep.integration == "quadratic" else 0.0
         flags = visible_bricks(cache[2], prep.volume, prep.opacity, threshold, widen=widen)
         # nothing to skip: the pass without skipping is the same and saves the flag fetches
         return None if flags.all() else flags
@@ -559,8 +559,8 @@ class Renderer:
         The weights ``w`` are :func:`vdtf.reference.adjoint_weights`'s, as on the reference.
         ``region`` restricts both passes to a region's pixels, as in
         :meth:`visibility_histogram`. ``integration`` and ``substeps`` as there; with
-        ``"preintegrated"`` or ``"quadratic"`` both passes walk the pieces, the adjoint back from the end of the
-        forward walk's last segment. Nothing is skipped here: a bin of tiny opacity can have a
+        ``"preintegrated"`` or ``"quadratic"`` both passes walk the pieces, the adjoint back
+        from the end of the forward walk's last segment. Nothing is skipped here: a bin of tiny opacity can have a
         large derivative ``∂V/∂A[b]``, which skipping its samples would drop.
         """
         prep, tex, defines = self._prepare(volume, tf, camera, bins, slices, interpolation,
