@@ -374,3 +374,54 @@ def test_integration_menu_drives_every_pass_and_the_optimizer(editor, integratio
     with pytest.raises(ValueError, match="integration"):
         TransferFunctionEditor(editor.volume, tf=tf0(), renderer="reference",
                                integration="exact", **KW)
+
+
+# ------------------------------------------------------------------------- package data
+def _region_esm_text():
+    from importlib.resources import files
+
+    res = files("vdtf.widgets").joinpath("static", "region_image.js")
+    assert res.is_file(), "static/region_image.js is not in the vdtf.widgets package"
+    return res.read_text(encoding="utf-8")
+
+
+def test_region_image_javascript_is_package_data():
+    # the editor's JavaScript is a file shipped in the package, found through
+    # importlib.resources, and it is exactly what the widget sends to the browser
+    pytest.importorskip("anywidget")
+    from vdtf.widgets import RegionImage
+
+    text = _region_esm_text()
+    assert "export default { render }" in text and "model.save_changes()" in text
+    assert RegionImage._esm == text
+    widget = RegionImage()
+    try:
+        assert widget._esm == text
+    finally:
+        widget.close()
+
+
+@pytest.mark.slow
+def test_region_image_javascript_ships_in_the_wheel(tmp_path):
+    # pip builds a wheel of the project and installs it into a folder of its own: the
+    # installed vdtf.widgets finds its JavaScript there (not in the source tree)
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    target = tmp_path / "site"
+    env = dict(os.environ, PIP_DISABLE_PIP_VERSION_CHECK="1")
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target",
+                    str(target), str(root)], check=True, env=env, cwd=tmp_path)
+    check = ("import sys; sys.path.insert(0, sys.argv[1]); "
+             "from importlib.resources import files; import vdtf.widgets as w; "
+             "f = files('vdtf.widgets').joinpath('static', 'region_image.js'); "
+             "print(w.__file__); print(f.read_text(encoding='utf-8') == w._REGION_ESM)")
+    out = subprocess.run([sys.executable, "-c", check, str(target)], check=True,
+                         capture_output=True, text=True, cwd=tmp_path, env=env)
+    file, same = out.stdout.split()
+    assert file.startswith(str(target)) and same == "True"
+    assert (target / "vdtf" / "widgets" / "static" / "region_image.js").read_text(
+        encoding="utf-8") == _region_esm_text()

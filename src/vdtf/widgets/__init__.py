@@ -26,15 +26,15 @@ import time
 
 import numpy as np
 
-from . import plot as _plot
-from .camera import Camera
-from .transfer import GaussianMixture
-from .backend import open_renderer
-from .backend import render as _render
-from .backend import visibility_histogram as _histogram
-from .sampling import INTEGRATIONS
-from .volume import Volume
-from .validation import check_color
+from .. import plot as _plot
+from ..camera import Camera
+from ..transfer import GaussianMixture
+from ..backend import open_renderer
+from ..backend import render as _render
+from ..backend import visibility_histogram as _histogram
+from ..sampling import INTEGRATIONS
+from ..volume import Volume
+from ..validation import check_color
 
 __all__ = ["TransferFunctionEditor", "RegionImage", "open_renderer"]
 
@@ -60,90 +60,16 @@ def _ipywidgets():
     return ipywidgets
 
 
-_REGION_ESM = r"""
-function render({ model, el }) {
-  const box = document.createElement("div");
-  box.className = "vdtf-region-image";
-  box.style.cssText = "position:relative;display:inline-block;line-height:0;cursor:crosshair;" +
-    "user-select:none;touch-action:none;background:" + model.get("background") + ";";
-  const img = document.createElement("img");
-  img.draggable = false;
-  img.alt = "rendered image";
-  img.style.cssText = "display:block;";
-  const frame = document.createElement("div");
-  frame.className = "vdtf-region";
-  frame.style.cssText = "position:absolute;border:1.5px dashed #fff;pointer-events:none;" +
-    "box-shadow:0 0 0 1px rgba(0,0,0,0.7);display:none;";
-  box.append(img, frame);
-  el.append(box);
-  let url = null;
-  const size = () => {
-    img.style.width = model.get("width") + "px";
-    img.style.height = model.get("height") + "px";
-  };
-  const setImage = () => {
-    const v = model.get("value");
-    if (url) URL.revokeObjectURL(url);
-    url = v && v.byteLength ? URL.createObjectURL(new Blob([v], { type: "image/png" })) : null;
-    if (url) img.src = url; else img.removeAttribute("src");
-  };
-  // image pixels per CSS pixel
-  const scale = () => [model.get("image_width") / img.clientWidth,
-                       model.get("image_height") / img.clientHeight];
-  const show = (r) => {
-    if (!r || r.length !== 4) { frame.style.display = "none"; return; }
-    const [sx, sy] = scale();
-    frame.style.display = "block";
-    frame.style.left = (r[0] / sx) + "px";
-    frame.style.top = (r[1] / sy) + "px";
-    frame.style.width = ((r[2] - r[0]) / sx) + "px";
-    frame.style.height = ((r[3] - r[1]) / sy) + "px";
-  };
-  const at = (e) => {
-    const b = img.getBoundingClientRect();
-    const [sx, sy] = scale();
-    return [Math.min(Math.max((e.clientX - b.left) * sx, 0), model.get("image_width")),
-            Math.min(Math.max((e.clientY - b.top) * sy, 0), model.get("image_height"))];
-  };
-  const span = (a, b) => {
-    const W = model.get("image_width"), H = model.get("image_height");
-    const x0 = Math.floor(Math.min(a[0], b[0])), y0 = Math.floor(Math.min(a[1], b[1]));
-    const x1 = Math.min(W, Math.max(x0 + 1, Math.ceil(Math.max(a[0], b[0]))));
-    const y1 = Math.min(H, Math.max(y0 + 1, Math.ceil(Math.max(a[1], b[1]))));
-    return [Math.min(x0, W - 1), Math.min(y0, H - 1), x1, y1];
-  };
-  let start = null;
-  box.addEventListener("pointerdown", (e) => {
-    if (e.button !== 0) return;
-    e.preventDefault();
-    start = at(e);
-    box.setPointerCapture(e.pointerId);
-  });
-  box.addEventListener("pointermove", (e) => {
-    if (start) show(span(start, at(e)));
-  });
-  const finish = (e) => {
-    if (!start) return;
-    const end = at(e), [sx, sy] = scale();
-    const moved = Math.abs(end[0] - start[0]) / sx > 3 || Math.abs(end[1] - start[1]) / sy > 3;
-    const r = moved ? span(start, end) : [];
-    start = null;
-    show(r);
-    model.set("region", r);
-    model.save_changes();
-  };
-  box.addEventListener("pointerup", finish);
-  box.addEventListener("pointercancel", () => { start = null; show(model.get("region")); });
-  model.on("change:value", setImage);
-  model.on("change:width change:height", () => { size(); show(model.get("region")); });
-  model.on("change:region", () => show(model.get("region")));
-  img.addEventListener("load", () => show(model.get("region")));
-  size();
-  setImage();
-  return () => { if (url) URL.revokeObjectURL(url); };
-}
-export default { render };
-"""
+def _static(name):
+    """The text of ``name`` in the package's ``static/`` folder (package data, read through
+    :mod:`importlib.resources` so that it is found in a wheel and in an editable install)."""
+    from importlib.resources import files
+
+    return files(__name__).joinpath("static", name).read_text(encoding="utf-8")
+
+
+#: The ES module of :class:`RegionImage` (``static/region_image.js``).
+_REGION_ESM = _static("region_image.js")
 
 
 try:
@@ -443,12 +369,12 @@ class TransferFunctionEditor(_Lifetime):
                  size=(256, 256), colormap=None, background=_plot.DEFAULT_BACKGROUND,
                  weights=(0.5, 0.5, 1.0), region=None, shading=False,
                  integration="sampled"):
-        from .validation import check_bins, check_slices
+        from ..validation import check_bins, check_slices
 
         w = _ipywidgets()
         camera, weights = self._setup_view(volume, camera, size, colormap, background, weights)
         if tf is None:
-            from .presets import default_tf
+            from ..presets import default_tf
 
             tf = default_tf(volume)
         if not isinstance(tf, GaussianMixture):
@@ -460,10 +386,10 @@ class TransferFunctionEditor(_Lifetime):
         self._target = tf
         self._holding = 0     # >0 inside hold(): redraw once at the end
         self._syncing = 0     # >0 while the sliders follow the TF: ignore their events
-        from .sampling import check_flag
+        from ..sampling import check_flag
 
         shading = check_flag(shading, "shading")
-        from .sampling import check_integration
+        from ..sampling import check_integration
 
         integration = check_integration(integration)
         self._region = None
@@ -817,7 +743,7 @@ class TransferFunctionEditor(_Lifetime):
     def _check_region(self, region):
         """``None``, an ``(x0, y0, x1, y1)`` tuple of ints, or a read-only bool mask, checked
         by :func:`vdtf.sampling.check_region` against the image size."""
-        from .sampling import check_region
+        from ..sampling import check_region
 
         checked = check_region(region, self.size)
         if checked is None:
@@ -886,7 +812,7 @@ class TransferFunctionEditor(_Lifetime):
         iterations (the optimizer's callback moves it). Returns the
         :class:`~vdtf.optimization.OptimizeResult` (also :attr:`last_result`).
         """
-        from .optimization import optimize
+        from ..optimization import optimize
 
         method = self.method.value
         kwargs.setdefault("fit", self.fit.value)
@@ -942,7 +868,7 @@ class TransferFunctionEditor(_Lifetime):
 
         Returns the :class:`~vdtf.optimization.ExploreResult` (also :attr:`last_result`).
         """
-        from .optimization import explore
+        from ..optimization import explore
 
         if self.use_targets.value and "importance" not in kwargs \
                 and self.visibility_target is not None:
@@ -1043,7 +969,7 @@ class TransferFunctionEditor(_Lifetime):
 
     def _whole_from(self, region_vh):
         """The whole image's VH from the region's and the rest's (paper eq. 4 sums pixels)."""
-        from .histogram import VisibilityHistogram
+        from ..histogram import VisibilityHistogram
 
         rest = self._rest
         if rest is None:                      # the region is the whole image
@@ -1170,13 +1096,13 @@ class TransferFunction2DEditor(_Lifetime):
     def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=(128, 32),
                  slices=128, size=(256, 256), colormap=None,
                  background=_plot.DEFAULT_BACKGROUND, weights=(0.5, 0.5, 1.0)):
-        from .transfer2d import GaussianMixture2D
-        from .validation import check_bins_2d, check_slices
+        from ..transfer2d import GaussianMixture2D
+        from ..validation import check_bins_2d, check_slices
 
         w = _ipywidgets()
         camera, weights = self._setup_view(volume, camera, size, colormap, background, weights)
         if tf is None:
-            from .presets import default_tf
+            from ..presets import default_tf
 
             tf = GaussianMixture2D.from_mixture(default_tf(volume), 0.5, 1.0)
         if not isinstance(tf, GaussianMixture2D):
@@ -1222,7 +1148,7 @@ class TransferFunction2DEditor(_Lifetime):
 
     @tf.setter
     def tf(self, tf):
-        from .transfer2d import GaussianMixture2D
+        from ..transfer2d import GaussianMixture2D
 
         if not isinstance(tf, GaussianMixture2D):
             raise TypeError(f"tf must be a vdtf.GaussianMixture2D, got {type(tf).__name__}")
@@ -1325,7 +1251,7 @@ class TransferFunction2DEditor(_Lifetime):
     def optimize(self, **kwargs):
         """Run :func:`vdtf.optimize` over the 2D bins from the current transfer function (the
         current one is the target ``O``); keywords go to it. Returns the result."""
-        from .optimization import optimize
+        from ..optimization import optimize
 
         kw = dict(renderer=self._renderer, bins=self.bins, slices=self.slices,
                   weights=self.weights, target=self._target,
