@@ -3,15 +3,20 @@
 A transfer function (TF) maps a normalized scalar value ``x`` in ``[0, 1]`` (docs/design.md §2:
 ``x = clip((v - lo)/(hi - lo), 0, 1)``) to an opacity ``A(x)`` in ``[0, 1]``. Every TF here is a
 function of a flat parameter vector ``θ`` (:attr:`TransferFunction.params`) and provides the
-analytic Jacobian ``∂A/∂θ`` that the exact energy gradient (docs/design.md §4) needs.
+analytic Jacobian ``∂A/∂θ`` that the exact energy gradient (docs/design.md §4) needs. The
+contract is :class:`TransferFunctionBase`, shared with the 2D transfer functions of
+:mod:`vdtf.transfer2d`.
 
 Bins follow design §2: with ``N`` bins, bin ``b`` holds the values ``[b/N, (b+1)/N)`` and its
 opacity is the TF evaluated at the bin centre ``(b + 0.5)/N``.
 
 Classes
 -------
+TransferFunctionBase
+    The contract of every transfer function, 1D and 2D (:class:`vdtf.TransferFunction2D`):
+    parameters, evaluation, Jacobian, tables, colours, JSON, ``ndim``.
 TransferFunction
-    Abstract base: evaluation, Jacobian, parameters, bounds, JSON.
+    Abstract base of the 1D transfer functions (``ndim == 1``).
 GaussianMixture
     ``A(x) = clip(Σ_i a_i·exp(-(x - μ_i)²/(2σ_i²)), 0, 1)`` (paper eq. 9).
 PiecewiseLinear
@@ -25,8 +30,11 @@ Functions
 ---------
 colormap_table
     Colour table ``(N, 3)`` from a matplotlib colormap name, object, or an RGB(A) array.
+table
+    The one table over 1D bins ``N`` or 2D bins ``(Nv, Ng)`` of a transfer function (1D or 2D)
+    or an array, with errors that name the argument.
 opacity_table
-    ``tf.opacity(bins)`` after checking that ``tf`` is a :class:`TransferFunction`.
+    :func:`table` of an opacity (values in ``[0, 1]``), for 1D or 2D bins.
 bin_centers
     The normalized bin centres ``(b + 0.5)/N``.
 
@@ -46,8 +54,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .validation import (MAX_BINS, MAX_POSITIONS, MIN_BINS, check_bins, check_instance,
-                         check_int, check_real, describe, is_integer, real_array)
+from .validation import (MAX_BINS, MAX_POSITIONS, MIN_BINS, check_bins, check_bins_2d,
+                         check_instance, check_int, check_real, describe, is_integer,
+                         real_array)
 
 __all__ = [
     "CATEGORICAL_COLORS",
@@ -58,10 +67,12 @@ __all__ = [
     "PiecewiseLinear",
     "Sum",
     "TransferFunction",
+    "TransferFunctionBase",
     "Triangle",
     "bin_centers",
     "colormap_table",
     "opacity_table",
+    "table",
 ]
 
 # |z| = |x - μ|/σ beyond which exp(-z²/2) is exactly 0.0 in float64 (exp(-800) underflows);
@@ -163,6 +174,16 @@ def colormap_to_json(colormap):
     return [[float(v) for v in row] for row in colormap]
 
 
+def _json_value(value):
+    """A field for JSON: an array as (nested) lists of Python numbers, a number as a Python
+    float, anything else as it is."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (numbers.Real, np.floating)) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
 def _colormap_repr(colormap):
     if colormap is None:
         return ""
@@ -191,41 +212,86 @@ def _check_keys(d, kind, required, optional=("colormap",)):
 
 
 # --------------------------------------------------------------------------------------------
-# base class
+# base classes
 # --------------------------------------------------------------------------------------------
 
-class TransferFunction(abc.ABC):
-    """Abstract opacity transfer function ``A(x; θ)`` on the normalized value axis.
+class TransferFunctionBase(abc.ABC):
+    """The contract every transfer function satisfies, 1D and 2D alike.
 
-    Subclasses define the unclipped function and its Jacobian; this base clips to ``[0, 1]``,
-    validates parameters, and handles JSON.
+    A transfer function maps a normalized sample to an opacity ``A(·; θ)`` in ``[0, 1]``: on
+    the value axis ``x = v'`` (:class:`TransferFunction`, ``ndim == 1``, paper §4.1) or on
+    (value, gradient magnitude) ``(x, y) = (v', g')`` (:class:`vdtf.TransferFunction2D`,
+    ``ndim == 2``, TVCG 2011). It is a function of a flat parameter vector ``θ``
+    (:attr:`params`), the vector the energy of paper eq. 8 is minimized over, and provides the
+    analytic Jacobian ``∂A/∂θ`` that the exact gradient needs (docs/design.md §4).
 
     Parameters
     ----------
     colormap : None, str or array_like, optional
-        Colour to go with the opacity: ``None`` (the renderer's default), a matplotlib colormap
-        name (resolved lazily by :func:`colormap_table`, so an unknown name is reported only
-        when it is used), or an ``(M, 3)``/``(M, 4)`` array of RGB(A) values in ``[0, 1]``
-        (see :func:`colormap_table` for how an array is resampled). A matplotlib ``Colormap``
-        object is stored by its name when it is the registered colormap of that name, else as
-        its colours at 256 bin centres, so that it can be written to JSON. Kept by
-        :meth:`with_params` and by the JSON round trip.
+        Colour to go with the opacity, over the value axis: ``None`` (the renderer's
+        default), a matplotlib colormap name (resolved lazily by :func:`colormap_table`, so an
+        unknown name is reported only when it is used), or an ``(M, 3)``/``(M, 4)`` array of
+        RGB(A) values in ``[0, 1]`` (see :func:`colormap_table` for how an array is
+        resampled). A matplotlib ``Colormap`` object is stored by its name when it is the
+        registered colormap of that name, else as its colours at 256 bin centres, so that it
+        can be written to JSON. Kept by :meth:`with_params` and by the JSON round trip.
+
+    Attributes
+    ----------
+    ndim : int
+        1 for a transfer function of the value alone, 2 for one of (value, gradient
+        magnitude). Code that takes either kind dispatches on it (or on
+        ``isinstance(tf, TransferFunction)`` / ``isinstance(tf, TransferFunction2D)``, which
+        stay disjoint).
 
     Notes
     -----
-    The opacity is ``A(x) = clip(Â(x; θ), 0, 1)`` with ``Â`` the subclass's unclipped function;
-    ``θ`` is :attr:`params`, the vector the energy of paper eq. 8 is minimized over.
+    Written once here: the clip ``A = clip(Â, 0, 1)`` of the subclass's unclipped function
+    ``Â`` and the zeroed Jacobian rows where it is active (:meth:`opacity`,
+    :meth:`jacobian`), the tables over bins (:meth:`table`, :meth:`colors`), the parameter
+    checks (:meth:`with_params`) and JSON (:meth:`to_dict`, :meth:`from_dict`,
+    :meth:`to_json`, :meth:`from_json`, :meth:`save`, :meth:`load`). A subclass provides
+    :attr:`params`, :attr:`param_names`, :meth:`param_domain`, :meth:`default_bounds`,
+    ``_points``, ``_raw``, ``_raw_jacobian`` and ``_from_params``, and names its JSON fields
+    in ``_required_keys`` and ``_optional_keys`` (each a property and a constructor
+    argument; a structure that is more than numbers, such as :class:`Sum`'s terms, overrides
+    ``_fields`` and ``_from_fields``).
 
-    Transfer functions are immutable: :meth:`with_params`, and helpers such as
-    :meth:`GaussianMixture.add_component`, return new objects. Equal transfer functions (same
+    Each family root (:class:`TransferFunction`, :class:`vdtf.TransferFunction2D`) keeps its
+    own registry of ``type`` names for :meth:`from_dict`; called on this base,
+    :meth:`from_dict` reads either kind.
+
+    Transfer functions are immutable: :meth:`with_params` and helpers such as
+    :meth:`GaussianMixture.add_component` return new objects. Equal transfer functions (same
     type, parameters, fixed structure and colormap) compare equal and hash alike.
+
+    Examples
+    --------
+    >>> tf = GaussianMixture([0.5], [0.1], [0.8])
+    >>> isinstance(tf, TransferFunctionBase), tf.ndim, tf.table(4).shape, tf.table((4, 2)).shape
+    (True, 1, (4,), (4, 2))
     """
 
-    _registry: dict[str, type] = {}
+    #: 1 (value) or 2 (value, gradient magnitude); set by the family roots.
+    ndim: int = 0
+    #: How error messages call this family.
+    _kind = "transfer function"
+    #: What :meth:`opacity` and :meth:`jacobian` evaluate at when ``bins`` is not given.
+    _default_bins = None
+    #: The keys of :meth:`to_dict` beside ``type`` (checked by :meth:`from_dict`).
+    _required_keys: tuple[str, ...] = ()
+    _optional_keys: tuple[str, ...] = ("colormap",)
+    #: The family roots, each with its own ``_registry``.
+    _families: list = []
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        TransferFunction._registry[cls.__name__] = cls
+        if "_registry" in cls.__dict__:
+            TransferFunctionBase._families.append(cls)
+            return
+        registry = getattr(cls, "_registry", None)
+        if registry is not None:
+            registry[cls.__name__] = cls
 
     def __init__(self, *, colormap=None):
         self._colormap = check_colormap(colormap)
@@ -243,45 +309,34 @@ class TransferFunction(abc.ABC):
         """Names of the ``P`` entries of :attr:`params`, e.g. ``"mean[0]"``."""
 
     @abc.abstractmethod
-    def _raw(self, x):
-        """Unclipped opacity at finite positions ``x`` (N,) -> (N,)."""
-
-    @abc.abstractmethod
-    def _raw_jacobian(self, x):
-        """Jacobian of :meth:`_raw` w.r.t. θ at ``x`` -> (N, P) (a fresh array)."""
-
-    @abc.abstractmethod
-    def _param_domain(self):
-        """(lo, hi, lo_open): arrays (P,) describing where each θ_i is valid."""
-
     def param_domain(self):
         """Where each parameter is valid: ``(lo, hi, lo_open)``, arrays ``(P,)``.
 
         ``θ_i`` must lie in ``[lo_i, hi_i]``, and strictly above ``lo_i`` where ``lo_open_i``
-        (a width must be > 0). :meth:`with_params` rejects anything outside;
-        optimizers project onto it.
+        (a width must be > 0). :meth:`with_params` rejects anything outside; optimizers
+        project onto it.
         """
-        return self._param_domain()
 
     @abc.abstractmethod
     def default_bounds(self):
         """Box bounds ``(lo, hi)`` for optimization, each float64 ``(P,)``."""
 
     @abc.abstractmethod
+    def _points(self, bins):
+        """``(points, shape)``: where :meth:`opacity` evaluates for ``bins`` and the shape of
+        its result."""
+
+    @abc.abstractmethod
+    def _raw(self, points):
+        """Unclipped opacity at finite points -> ``(M,)``."""
+
+    @abc.abstractmethod
+    def _raw_jacobian(self, points):
+        """Jacobian of :meth:`_raw` w.r.t. θ at the points -> ``(M, P)`` (a fresh array)."""
+
+    @abc.abstractmethod
     def _from_params(self, theta):
-        """New TF of the same type from a validated θ (colormap kept)."""
-
-    @abc.abstractmethod
-    def _fields(self) -> dict:
-        """JSON fields other than ``type`` and ``colormap``."""
-
-    @classmethod
-    @abc.abstractmethod
-    def _from_fields(cls, d):
-        """Instance from a dict whose keys were checked by the caller."""
-
-    _required_keys: tuple[str, ...] = ()
-    _optional_keys: tuple[str, ...] = ("colormap",)
+        """New transfer function of the same type from a validated θ (colormap kept)."""
 
     # ---- evaluation ---------------------------------------------------------------------------
 
@@ -295,29 +350,35 @@ class TransferFunction(abc.ABC):
         """The colormap: ``None``, a matplotlib name, or a read-only ``(M, 3|4)`` array."""
         return self._colormap
 
-    def opacity(self, bins):
+    def opacity(self, bins=None):
         """Opacity at the bin centres, or at given positions.
 
         Parameters
         ----------
-        bins : int or array_like
-            An int ``2 <= N <= 65536``: evaluate at the bin centres ``(b + 0.5)/N`` (design §2).
-            A 1-D array of at most ``2**20``: normalized positions to evaluate at (finite;
-            values outside ``[0, 1]`` are allowed). An integer *array* is read as positions,
-            not as bin indices.
+        bins : int, pair of int or array_like
+            For a 1D transfer function an int ``2 <= N <= 65536``: evaluate at the bin
+            centres ``(b + 0.5)/N`` (design §2); or a 1-D array of at most ``2**20``
+            normalized positions (finite; values outside ``[0, 1]`` are allowed; an integer
+            *array* is read as positions, not as bin indices). For a 2D transfer function a
+            pair ``(Nv, Ng)`` (default ``(256, 64)``), or an ``(M, 2)`` array of
+            (value, gradient) positions.
 
         Returns
         -------
         numpy.ndarray
-            float64 ``(N,)`` with values in ``[0, 1]``.
+            float64 in ``[0, 1]``: ``(N,)`` (1D), ``(Nv, Ng)`` or ``(M,)`` (2D).
 
         Raises
         ------
         TypeError
-            If ``bins`` is neither an integer nor a numeric array.
+            If ``bins`` is of the wrong kind.
         ValueError
-            If ``bins`` is not in ``[2, 65536]``, or the positions are not a non-empty 1-D array
-            of at most ``2**20`` finite numbers.
+            If a count is out of range or the positions are not finite numbers of the right
+            shape.
+
+        See Also
+        --------
+        table : the bin-centre table for int or pair bins, of either kind.
 
         Examples
         --------
@@ -325,21 +386,21 @@ class TransferFunction(abc.ABC):
         >>> float(tf.opacity(np.array([0.5]))[0])
         0.8
         """
-        x = _positions(bins)
-        return np.clip(self._raw(x), 0.0, 1.0)
+        points, shape = self._points(self._default_bins if bins is None else bins)
+        return np.clip(self._raw(points), 0.0, 1.0).reshape(shape)
 
-    def jacobian(self, bins):
+    def jacobian(self, bins=None):
         """Analytic Jacobian ``∂A/∂θ`` at the same positions as :meth:`opacity`.
 
         Parameters
         ----------
-        bins : int or array_like
+        bins : int, pair of int or array_like
             As for :meth:`opacity`.
 
         Returns
         -------
         numpy.ndarray
-            float64 ``(N, P)``; column ``j`` belongs to ``param_names[j]``.
+            float64 ``opacity(bins).shape + (P,)``; the last axis follows :attr:`param_names`.
 
         Raises
         ------
@@ -360,12 +421,74 @@ class TransferFunction(abc.ABC):
         >>> tf.jacobian(np.array([0.5])).tolist()   # ∂/∂μ, ∂/∂σ, ∂/∂a at the mean
         [[0.0, 0.0, 1.0]]
         """
-        x = _positions(bins)
-        raw = self._raw(x)
-        jac = np.array(self._raw_jacobian(x), dtype=np.float64)
-        active = (raw < 0.0) | (raw > 1.0)
-        jac[active, :] = 0.0
-        return jac
+        points, shape = self._points(self._default_bins if bins is None else bins)
+        raw = self._raw(points)
+        jac = np.array(self._raw_jacobian(points), dtype=np.float64)
+        jac[(raw < 0.0) | (raw > 1.0), :] = 0.0
+        return jac.reshape(tuple(shape) + (self.n_params,))
+
+    def table(self, bins):
+        """The opacity table over ``bins``: :func:`table` of this transfer function.
+
+        Parameters
+        ----------
+        bins : int or (int, int)
+            ``N`` (1D bins) or ``(Nv, Ng)`` (2D bins).
+
+        Returns
+        -------
+        numpy.ndarray
+            float64 ``(N,)`` or ``(Nv, Ng)`` in ``[0, 1]``; a 1D transfer function on 2D bins
+            is broadcast along the gradient axis.
+
+        Raises
+        ------
+        TypeError
+            If ``bins`` is neither, or a 2D transfer function is given 1D bins.
+        ValueError
+            If a count is out of range.
+
+        Examples
+        --------
+        >>> Box(0.0, 0.5).table(4).tolist()
+        [1.0, 1.0, 0.0, 0.0]
+        """
+        return table(self, bins, "tf", unit_interval=True)
+
+    def colors(self, bins=None, default="viridis"):
+        """Colour table over the bins: the colormap over the value axis.
+
+        Parameters
+        ----------
+        bins : int or (int, int)
+            ``N`` (1D bins) or ``(Nv, Ng)`` (2D bins; default ``(256, 64)`` for a 2D transfer
+            function).
+        default : str or array_like, optional
+            The colormap used when this transfer function has none. Default ``"viridis"``.
+
+        Returns
+        -------
+        numpy.ndarray
+            float64 ``(N, 3)``, or ``(Nv, Ng, 3)``: the same colour for every gradient bin (a
+            sample's colour follows its material, its opacity its boundary).
+
+        Raises
+        ------
+        TypeError, ValueError
+            For bins that are neither an int nor a pair (:func:`table`), or an invalid
+            ``default``.
+
+        Examples
+        --------
+        >>> Box(0.0, 0.5, colormap=[[0, 0, 0], [1, 1, 1]]).colors((2, 3)).shape
+        (2, 3, 3)
+        """
+        shape = _table_shape(self._default_bins if bins is None else bins)
+        cmap = self._colormap if self._colormap is not None else default
+        c = colormap_table(cmap, shape[0])
+        if len(shape) == 2:
+            c = np.repeat(c[:, None, :], shape[1], axis=1)
+        return c
 
     # ---- parameters ---------------------------------------------------------------------------
 
@@ -379,7 +502,7 @@ class TransferFunction(abc.ABC):
 
         Returns
         -------
-        TransferFunction
+        TransferFunctionBase
             Same type, same fixed structure and colormap.
 
         Raises
@@ -403,7 +526,7 @@ class TransferFunction(abc.ABC):
             shown = ", ".join(names[:6]) + (", ..." if len(names) > 6 else "")
             raise ValueError(f"theta must be a 1-D array of {len(names)} values ({shown}), got "
                              f"shape {arr.shape}")
-        lo, hi, lo_open = self._param_domain()
+        lo, hi, lo_open = self.param_domain()
         nonfinite = np.flatnonzero(~np.isfinite(arr))
         if nonfinite.size:
             i = int(nonfinite[0])
@@ -420,11 +543,25 @@ class TransferFunction(abc.ABC):
 
     # ---- serialization ------------------------------------------------------------------------
 
+    def _fields(self) -> dict:
+        """JSON fields other than ``type`` and ``colormap``: the properties named by
+        ``_required_keys`` and ``_optional_keys``, as Python floats and (nested) lists."""
+        keys = [k for k in self._required_keys + self._optional_keys if k != "colormap"]
+        return {k: _json_value(getattr(self, k)) for k in keys}
+
+    @classmethod
+    def _from_fields(cls, d):
+        """Instance from a dict whose keys were checked by the caller: the required keys in
+        order as positional arguments, the optional ones present as keywords."""
+        return cls(*(d[k] for k in cls._required_keys),
+                   **{k: d[k] for k in cls._optional_keys if k in d})
+
     def to_dict(self) -> dict:
         """A JSON-ready dict: ``{"type": ..., <fields>..., "colormap": ...}``.
 
         Floats are Python floats, so ``json`` writes them with ``repr`` and reading them back is
-        exact.
+        exact. The format is the same for 1D and 2D transfer functions; the ``type`` says
+        which.
 
         Examples
         --------
@@ -437,11 +574,18 @@ class TransferFunction(abc.ABC):
         return d
 
     @classmethod
+    def _family(cls):
+        """The family root above ``cls`` (the class that holds its registry), or None for
+        :class:`TransferFunctionBase` itself."""
+        return next((k for k in cls.__mro__ if "_registry" in k.__dict__), None)
+
+    @classmethod
     def from_dict(cls, d):
         """Rebuild a transfer function from :meth:`to_dict` output.
 
-        Called on the base class it dispatches on ``d["type"]``; called on a subclass it also
-        checks that the type matches.
+        Called on a family root (:class:`TransferFunction`, :class:`vdtf.TransferFunction2D`)
+        it dispatches on ``d["type"]`` within that family; on :class:`TransferFunctionBase`
+        within both; called on a subclass it also checks that the type matches.
 
         Parameters
         ----------
@@ -450,7 +594,7 @@ class TransferFunction(abc.ABC):
 
         Returns
         -------
-        TransferFunction
+        TransferFunctionBase
 
         Raises
         ------
@@ -466,16 +610,21 @@ class TransferFunction(abc.ABC):
         Triangle(center=0.5, half_width=0.25, amplitude=1.0)
         """
         check_instance(d, "d", Mapping, what="a dict as written by to_dict()")
+        kind = cls._kind
         if "type" not in d:
-            raise ValueError("transfer function dict is missing key 'type'")
+            raise ValueError(f"{kind} dict is missing key 'type'")
+        root = cls._family()
+        registry = {}
+        for family in ([root] if root is not None else TransferFunctionBase._families):
+            registry.update(family._registry)
         name = d["type"]
-        sub = TransferFunction._registry.get(name) if isinstance(name, str) else None
+        sub = registry.get(name) if isinstance(name, str) else None
         if sub is None or getattr(sub, "__abstractmethods__", None):
-            known = sorted(k for k, v in TransferFunction._registry.items()
+            known = sorted(k for k, v in registry.items()
                            if not getattr(v, "__abstractmethods__", None))
-            raise ValueError(f"unknown transfer function type {name!r} in key 'type' "
+            raise ValueError(f"unknown {kind} type {name!r} in key 'type' "
                              f"(known types: {', '.join(known)})")
-        if cls is not TransferFunction and not issubclass(sub, cls):
+        if not issubclass(sub, cls):
             raise ValueError(f"key 'type' is {name!r}, expected {cls.__name__!r}")
         _check_keys(d, name, sub._required_keys, sub._optional_keys)
         return sub._from_fields(d)
@@ -501,6 +650,20 @@ class TransferFunction(abc.ABC):
         return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
     @classmethod
+    def _dict_from_text(cls, text, path=None):
+        """The JSON object in ``text``; the messages start with ``path`` (read by
+        :meth:`load`) or name the argument ``s`` (:meth:`from_json`)."""
+        lead, where = ("s is", "s must hold") if path is None else (f"{path}:", f"{path}: expected")
+        try:
+            d = json.loads(text)
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ValueError(f"{lead} not valid JSON: {exc}") from exc
+        if not isinstance(d, dict):
+            raise ValueError(f"{where} a JSON object describing a {cls._kind}, got "
+                             f"{type(d).__name__}")
+        return d
+
+    @classmethod
     def from_json(cls, s):
         """Rebuild a transfer function from :meth:`to_json` text.
 
@@ -511,7 +674,7 @@ class TransferFunction(abc.ABC):
 
         Returns
         -------
-        TransferFunction
+        TransferFunctionBase
 
         Raises
         ------
@@ -521,14 +684,7 @@ class TransferFunction(abc.ABC):
             If ``s`` is not valid JSON, not an object, or not a valid transfer function dict.
         """
         check_instance(s, "s", (str, bytes, bytearray), what="JSON text (str)")
-        try:
-            d = json.loads(s)
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise ValueError(f"s is not valid JSON: {exc}") from exc
-        if not isinstance(d, dict):
-            raise ValueError(f"s must hold a JSON object describing a transfer function, got "
-                             f"{type(d).__name__}")
-        return cls.from_dict(d)
+        return cls.from_dict(cls._dict_from_text(s))
 
     def save(self, path):
         """Write :meth:`to_json` (indented) to ``path`` as UTF-8.
@@ -551,7 +707,7 @@ class TransferFunction(abc.ABC):
 
         Returns
         -------
-        TransferFunction
+        TransferFunctionBase
 
         Raises
         ------
@@ -563,18 +719,67 @@ class TransferFunction(abc.ABC):
         """
         path = os.fspath(path)
         with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: not valid JSON: {exc}") from exc
-        if not isinstance(d, dict):
-            raise ValueError(f"{path}: expected a JSON object describing a transfer function, "
-                             f"got {type(d).__name__}")
+            d = cls._dict_from_text(fh.read(), path)
         try:
             return cls.from_dict(d)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{path}: {exc}") from exc
+
+    # ---- comparison ---------------------------------------------------------------------------
+
+    def _colormap_suffix(self) -> str:
+        """``", colormap=..."`` for a ``repr`` (empty without a colormap)."""
+        return _colormap_repr(self._colormap)
+
+    def __eq__(self, other):
+        if not isinstance(other, TransferFunctionBase):
+            return NotImplemented
+        return type(self) is type(other) and self.to_dict() == other.to_dict()
+
+    def __hash__(self):
+        return hash(self.to_json())
+
+
+class TransferFunction(TransferFunctionBase):
+    """Abstract opacity transfer function ``A(x; θ)`` on the normalized value axis (``ndim``
+    1, paper §4.1–4.2).
+
+    Subclasses define the unclipped function and its Jacobian at positions ``x``;
+    :class:`TransferFunctionBase` clips to ``[0, 1]``, validates parameters, and handles JSON.
+
+    Parameters
+    ----------
+    colormap : None, str or array_like, optional
+        See :class:`TransferFunctionBase`.
+
+    Notes
+    -----
+    The opacity is ``A(x) = clip(Â(x; θ), 0, 1)`` with ``Â`` the subclass's unclipped function;
+    ``θ`` is :attr:`params`, the vector the energy of paper eq. 8 is minimized over.
+
+    Not a :class:`vdtf.TransferFunction2D` (nor the reverse): both derive from
+    :class:`TransferFunctionBase`.
+    """
+
+    ndim = 1
+    _registry: dict[str, type] = {}
+
+    @abc.abstractmethod
+    def _param_domain(self):
+        """(lo, hi, lo_open): arrays (P,) describing where each θ_i is valid."""
+
+    def param_domain(self):
+        """Where each parameter is valid: ``(lo, hi, lo_open)``, arrays ``(P,)``.
+
+        ``θ_i`` must lie in ``[lo_i, hi_i]``, and strictly above ``lo_i`` where ``lo_open_i``
+        (a width must be > 0). :meth:`with_params` rejects anything outside;
+        optimizers project onto it.
+        """
+        return self._param_domain()
+
+    def _points(self, bins):
+        x = _positions(bins)
+        return x, x.shape
 
     # ---- operators ----------------------------------------------------------------------------
 
@@ -595,14 +800,6 @@ class TransferFunction(abc.ABC):
         if isinstance(other, numbers.Number) and not isinstance(other, bool) and other == 0:
             return self
         return NotImplemented
-
-    def __eq__(self, other):
-        if not isinstance(other, TransferFunction):
-            return NotImplemented
-        return type(self) is type(other) and self.to_dict() == other.to_dict()
-
-    def __hash__(self):
-        return hash(self.to_json())
 
 
 # --------------------------------------------------------------------------------------------
@@ -918,16 +1115,7 @@ class GaussianMixture(TransferFunction):
         """
         return self._colour_weights(bins) @ self.component_colors(colors)
 
-    # ---- serialization ----------------------------------------------------------------------
-
-    def _fields(self):
-        return {"means": [float(v) for v in self._means],
-                "sigmas": [float(v) for v in self._sigmas],
-                "amplitudes": [float(v) for v in self._amplitudes]}
-
-    @classmethod
-    def _from_fields(cls, d):
-        return cls(d["means"], d["sigmas"], d["amplitudes"], colormap=d.get("colormap"))
+    # ---- representation ---------------------------------------------------------------------
 
     def __repr__(self):
         return (f"GaussianMixture(means={_list_repr(self._means)}, "
@@ -1053,13 +1241,6 @@ class PiecewiseLinear(TransferFunction):
     def _from_params(self, theta):
         return PiecewiseLinear(self._x, theta, colormap=self._colormap)
 
-    def _fields(self):
-        return {"x": [float(v) for v in self._x], "y": [float(v) for v in self._y]}
-
-    @classmethod
-    def _from_fields(cls, d):
-        return cls(d["x"], d["y"], colormap=d.get("colormap"))
-
     def __repr__(self):
         return (f"PiecewiseLinear(x={_list_repr(self._x)}, y={_list_repr(self._y)}"
                 f"{_colormap_repr(self._colormap)})")
@@ -1159,13 +1340,6 @@ class Box(TransferFunction):
 
     def _from_params(self, theta):
         return Box(self._lo, self._hi, theta[0], colormap=self._colormap)
-
-    def _fields(self):
-        return {"lo": self._lo, "hi": self._hi, "amplitude": self._amplitude}
-
-    @classmethod
-    def _from_fields(cls, d):
-        return cls(d["lo"], d["hi"], d.get("amplitude", 1.0), colormap=d.get("colormap"))
 
     def __repr__(self):
         return (f"Box(lo={self._lo!r}, hi={self._hi!r}, amplitude={self._amplitude!r}"
@@ -1276,15 +1450,6 @@ class Triangle(TransferFunction):
 
     def _from_params(self, theta):
         return Triangle(theta[0], theta[1], theta[2], colormap=self._colormap)
-
-    def _fields(self):
-        return {"center": self._center, "half_width": self._half_width,
-                "amplitude": self._amplitude}
-
-    @classmethod
-    def _from_fields(cls, d):
-        return cls(d["center"], d["half_width"], d.get("amplitude", 1.0),
-                   colormap=d.get("colormap"))
 
     def __repr__(self):
         return (f"Triangle(center={self._center!r}, half_width={self._half_width!r}, "
@@ -1484,32 +1649,155 @@ def colormap_table(colormap, bins):
                     f"(M, 3)/(M, 4) array of RGB(A) values in [0, 1], got {describe(colormap)}")
 
 
-def opacity_table(tf, bins):
-    """Opacity table ``tf.opacity(bins)`` after checking ``tf``.
+def _table_shape(bins, name="bins"):
+    """The shape of a table over ``bins``: ``(N,)`` for an integer (1D bins,
+    :func:`~vdtf.validation.check_bins`), ``(Nv, Ng)`` for a pair (2D bins,
+    :func:`~vdtf.validation.check_bins_2d`)."""
+    if is_integer(bins):
+        return (check_bins(bins, name),)
+    expected = (f"an integer N in [{MIN_BINS}, {MAX_BINS}] (1D bins) or a pair (Nv, Ng) of "
+                f"integers (2D bins)")
+    if not isinstance(bins, (tuple, list, np.ndarray)) or (isinstance(bins, np.ndarray)
+                                                            and bins.ndim != 1):
+        raise TypeError(f"{name} must be {expected}, got {describe(bins)}")
+    if len(bins) != 2:
+        raise ValueError(f"{name} must be {expected}, got {len(bins)} entries: "
+                         f"{describe(bins)}")
+    return check_bins_2d(bins, name)
+
+
+def table(value, bins, name, *, unit_interval=False):
+    """A float64 table over the bins: a transfer function at the bin centres, or an array.
+
+    The one conversion of whatever is given as an opacity ``A``, a target ``O`` or an
+    importance ``I`` (paper §4.1, docs/design.md §3) into the table the renderers and the
+    energy work on, for 1D bins ``N`` and 2D bins ``(Nv, Ng)`` alike.
 
     Parameters
     ----------
-    tf : TransferFunction
-    bins : int or array_like
-        As for :meth:`TransferFunction.opacity`.
+    value : TransferFunctionBase or array_like
+        A 1D :class:`TransferFunction` (tabulated at the ``N`` bin centres; on 2D bins its
+        ``(Nv,)`` table is broadcast along the gradient axis), a 2D transfer function
+        (:class:`vdtf.TransferFunction2D`, 2D bins only), or an array of finite real numbers
+        of shape ``(N,)``, or ``(Nv, Ng)`` (``(Nv,)`` is broadcast likewise).
+    bins : int or (int, int)
+        ``N`` in ``[2, 65536]`` or ``(Nv, Ng)`` (:func:`vdtf.validation.check_bins_2d`).
+    name : str
+        The argument's name, for the messages (``"tf"``, ``"importance"``, ...).
+    unit_interval : bool, optional
+        Require an array's entries to lie in ``[0, 1]`` (opacities). A transfer function's
+        table always does.
 
     Returns
     -------
     numpy.ndarray
-        float64 ``(N,)`` in ``[0, 1]``.
+        float64 ``(N,)`` or ``(Nv, Ng)``, a fresh array.
 
     Raises
     ------
     TypeError
-        If ``tf`` is not a :class:`TransferFunction`, or ``bins`` is invalid.
+        If ``bins`` is neither an integer nor a pair, ``value`` is neither a transfer
+        function nor numeric, or a 2D transfer function is given 1D bins.
     ValueError
-        If ``bins`` is invalid.
+        If a bin count is out of range, or the array has the wrong shape, a NaN/inf entry or
+        (with ``unit_interval``) an entry outside ``[0, 1]``. Messages name ``name``, say what
+        was given and what was expected.
+
+    See Also
+    --------
+    opacity_table : ``table(tf, bins, "tf", unit_interval=True)``.
+    vdtf.transfer2d.table_2d : the same, for 2D bins only.
+
+    Examples
+    --------
+    >>> tf = GaussianMixture([0.5], [0.1], [1.0])
+    >>> table(tf, 4, "tf").round(4).tolist()
+    [0.0009, 0.4578, 0.4578, 0.0009]
+    >>> t = table(tf, (4, 3), "tf")
+    >>> t.shape, bool((t[:, 0] == t[:, 2]).all())
+    ((4, 3), True)
+    >>> table([0.0, 0.5], (2, 2), "importance").tolist()
+    [[0.0, 0.0], [0.5, 0.5]]
+    """
+    shape = _table_shape(bins)
+    two_d = len(shape) == 2
+    if isinstance(value, TransferFunctionBase):
+        if value.ndim == 1:
+            a = np.asarray(value.opacity(shape[0]), dtype=np.float64)
+            return np.repeat(a[:, None], shape[1], axis=1) if two_d else a
+        if not two_d:
+            raise TypeError(f"{name} is a {value.ndim}D transfer function "
+                            f"({type(value).__name__}), but this call takes a 1D one (a "
+                            f"TransferFunction or an array of {shape[0]} numbers); use the _2d "
+                            f"call with bins=(Nv, Ng), e.g. visibility_histogram_2d")
+        return np.array(value.opacity(shape), dtype=np.float64)
+    if two_d:
+        kinds = "a 2D transfer function, a 1D TransferFunction or an array of shape"
+        expected = f"{shape} (or ({shape[0]},))"
+    else:
+        kinds = "a TransferFunction or an array of"
+        expected = f"{shape[0]} numbers"
+    raw = None if value is None or isinstance(value, (str, bytes)) else np.asarray(value)
+    if raw is None or raw.dtype.kind not in "biufO":
+        raise TypeError(f"{name} must be {kinds} {expected}, got {describe(value)}")
+    try:
+        arr = np.array(raw, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be {kinds} {expected}, got {describe(value)}") from None
+    if two_d and arr.shape == shape[:1]:
+        arr = np.repeat(arr[:, None], shape[1], axis=1)
+    if arr.shape != shape:
+        want = f"{shape} (or ({shape[0]},))" if two_d else f"({shape[0]},)"
+        got = shape if two_d else shape[0]
+        raise ValueError(f"{name} must have shape {want} to match bins={got}, got shape "
+                         f"{arr.shape}")
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        i = np.unravel_index(bad[0], arr.shape)
+        where = ", ".join(str(int(k)) for k in i)
+        raise ValueError(f"{name} must hold finite numbers, got {float(arr[i])!r} at "
+                         f"[{where}] ({bad.size} of {arr.size} entries are not finite)")
+    if unit_interval and (arr.min() < 0.0 or arr.max() > 1.0):
+        raise ValueError(f"{name} given as an array of opacities must lie in [0, 1], got "
+                         f"values in [{float(arr.min())!r}, {float(arr.max())!r}]")
+    return arr
+
+
+def opacity_table(tf, bins):
+    """The opacity table ``A`` over the bins, checked: :func:`table` with ``unit_interval``.
+
+    The one opacity-table call for 1D and 2D bins: the renderers classify a sample in bin
+    ``b`` (or ``(b, c)``) by this table (docs/design.md §2).
+
+    Parameters
+    ----------
+    tf : TransferFunctionBase or array_like
+        A 1D or 2D transfer function, or an array of opacities in ``[0, 1]`` of shape ``(N,)``
+        or ``(Nv, Ng)`` (as for :func:`table`; a 1D one is broadcast along the gradient axis
+        on 2D bins).
+    bins : int or (int, int)
+        ``N`` or ``(Nv, Ng)``. To evaluate at arbitrary positions, call
+        :meth:`TransferFunction.opacity` with them.
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 ``(N,)`` or ``(Nv, Ng)`` in ``[0, 1]``.
+
+    Raises
+    ------
+    TypeError
+        If ``tf`` is neither a transfer function nor numeric, ``bins`` is neither an integer
+        nor a pair, or a 2D transfer function is given 1D bins.
+    ValueError
+        If ``bins`` is out of range, or an array has the wrong shape or values outside
+        ``[0, 1]``.
 
     Examples
     --------
     >>> opacity_table(Box(0.0, 0.5), 4).tolist()
     [1.0, 1.0, 0.0, 0.0]
+    >>> opacity_table(Box(0.0, 0.5), (4, 2)).tolist()
+    [[1.0, 1.0], [1.0, 1.0], [0.0, 0.0], [0.0, 0.0]]
     """
-    if not isinstance(tf, TransferFunction):
-        raise TypeError(f"tf must be a vdtf TransferFunction, got {describe(tf)}")
-    return tf.opacity(bins)
+    return table(tf, bins, "tf", unit_interval=True)

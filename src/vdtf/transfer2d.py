@@ -15,16 +15,11 @@ This module is numpy only.
 
 from __future__ import annotations
 
-import json
-import os
-from collections.abc import Mapping
-
 import numpy as np
 
-from .transfer import (TransferFunction, bin_centers, check_colormap, colormap_table,
-                       colormap_to_json)
+from .transfer import TransferFunctionBase, bin_centers, table
 from .validation import (MAX_POSITIONS, check_bins_2d, check_instance, check_int, check_real,
-                         describe, real_array)
+                         real_array)
 
 __all__ = ["TransferFunction2D", "GaussianMixture2D", "opacity_table_2d", "table_2d",
            "bin_centers_2d", "is_2d", "types_2d"]
@@ -60,174 +55,40 @@ def _grid_or_points(bins):
     return np.column_stack([xx.ravel(), yy.ravel()]), (x.size, y.size)
 
 
-class TransferFunction2D:
-    """Base of the opacity transfer functions over (value, gradient magnitude).
+class TransferFunction2D(TransferFunctionBase):
+    """Base of the opacity transfer functions over (value, gradient magnitude) (``ndim`` 2).
 
-    Subclasses provide the unclipped opacity ``Â(x, y)`` and its Jacobian; the base clips to
-    ``[0, 1]``, validates parameters and writes JSON. Transfer functions are immutable.
+    Subclasses provide the unclipped opacity ``Â(x, y)`` at ``(M, 2)`` points and its
+    Jacobian; :class:`vdtf.transfer.TransferFunctionBase` clips to ``[0, 1]``, validates
+    parameters, builds the tables and colours and writes JSON, in the same format as the 1D
+    transfer functions. Transfer functions are immutable.
 
-    Not a :class:`vdtf.TransferFunction`: a call that takes only a 1D transfer function
-    rejects a 2D one with a ``TypeError`` naming the argument.
+    Not a :class:`vdtf.TransferFunction` (nor the reverse): a call that takes only a 1D
+    transfer function rejects a 2D one with a ``TypeError`` naming the argument. Both derive
+    from :class:`vdtf.transfer.TransferFunctionBase`.
+
+    Parameters
+    ----------
+    colormap : None, str or array_like, optional
+        Colour over the value axis (see :class:`vdtf.transfer.TransferFunctionBase`).
+
+    Notes
+    -----
+    ``opacity(bins)`` and ``jacobian(bins)`` take ``bins = (Nv, Ng)`` (default
+    ``(256, 64)``; float64 ``(Nv, Ng)`` and ``(Nv, Ng, P)``) or ``(M, 2)`` normalized positions
+    (``(M,)`` and ``(M, P)``); ``table(bins)`` takes a pair only. ``colors(bins)`` is the
+    colour map over the value axis, the same for every gradient bin.
     """
 
+    ndim = 2
+    _kind = "2D transfer function"
+    _default_bins = (256, 64)
     _registry: dict = {}
     #: Number of parameters of each component.
     per_component = 0
 
-    def __init_subclass__(cls, **kwargs):
-        super().__init_subclass__(**kwargs)
-        TransferFunction2D._registry[cls.__name__] = cls
-
-    # ---- evaluation ---------------------------------------------------------------------
-
-    def opacity(self, bins=(256, 64)):
-        """Opacity at the bin centres of ``bins = (Nv, Ng)`` (float64 ``(Nv, Ng)``), or at
-        given ``(M, 2)`` normalized positions (float64 ``(M,)``), in ``[0, 1]``.
-
-        Raises
-        ------
-        TypeError, ValueError
-            For ``bins`` that is not a pair of counts (:func:`vdtf.validation.check_bins_2d`)
-            nor an ``(M, 2)`` array.
-        """
-        pts, shape = _grid_or_points(bins)
-        return np.clip(self._raw(pts), 0.0, 1.0).reshape(shape)
-
-    def jacobian(self, bins=(256, 64)):
-        """``∂A/∂θ`` at the same positions as :meth:`opacity`: float64 ``(Nv, Ng, P)`` (or
-        ``(M, P)``), zero where the clip to ``[0, 1]`` is active."""
-        pts, shape = _grid_or_points(bins)
-        raw = self._raw(pts)
-        jac = np.array(self._raw_jacobian(pts), dtype=np.float64)
-        jac[(raw < 0.0) | (raw > 1.0), :] = 0.0
-        return jac.reshape(shape + (self.n_params,))
-
-    @property
-    def n_params(self) -> int:
-        """Number of parameters ``P``."""
-        return len(self.param_names)
-
-    @property
-    def colormap(self):
-        """The colour map over the value axis: ``None``, a matplotlib name or an ``(M, 3)``
-        array."""
-        return self._colormap
-
-    def colors(self, bins=(256, 64), default="viridis"):
-        """Colour table ``(Nv, Ng, 3)``: the colour map over the value axis, the same for every
-        gradient bin (the colour of a sample follows its material, its opacity its boundary)."""
-        nv, ng = check_bins_2d(bins)
-        c = colormap_table(self._colormap if self._colormap is not None else default, nv)
-        return np.repeat(c[:, None, :], ng, axis=1)
-
-    # ---- parameters ---------------------------------------------------------------------
-
-    def with_params(self, theta):
-        """A new transfer function of the same type with parameters ``θ`` ``(P,)``.
-
-        Raises
-        ------
-        TypeError
-            If ``theta`` is not numeric.
-        ValueError
-            For the wrong length, a non-finite entry or one outside its domain (named).
-        """
-        names = self.param_names
-        arr = real_array(theta, "theta", finite=False,
-                         what=f"an array of {len(names)} real numbers")
-        if arr.ndim != 1 or arr.size != len(names):
-            raise ValueError(f"theta must be a 1-D array of {len(names)} values "
-                             f"({', '.join(names[:5])}, ...), got shape {arr.shape}")
-        lo, hi, lo_open = self.param_domain()
-        bad = np.flatnonzero(~np.isfinite(arr) | (arr < lo) | (arr > hi) | (lo_open & (arr <= lo)))
-        if bad.size:
-            i = int(bad[0])
-            raise ValueError(f"theta[{i}] ({names[i]}) must be finite and lie in "
-                             f"{'(' if lo_open[i] else '['}{float(lo[i])!r}, {float(hi[i])!r}], "
-                             f"got {float(arr[i])!r}")
-        return self._from_params(arr + 0.0)
-
-    # ---- serialization ------------------------------------------------------------------
-
-    def to_dict(self) -> dict:
-        """JSON-ready dict ``{"type": ..., <fields>..., "colormap": ...}``."""
-        d = {"type": type(self).__name__}
-        d.update(self._fields())
-        d["colormap"] = colormap_to_json(self._colormap)
-        return d
-
-    @classmethod
-    def from_dict(cls, d):
-        """Rebuild from :meth:`to_dict` output (dispatching on ``d["type"]``).
-
-        Raises
-        ------
-        TypeError
-            If ``d`` is not a mapping.
-        ValueError
-            For a missing or unknown type or key.
-        """
-        check_instance(d, "d", Mapping, what="a dict as written by to_dict()")
-        name = d.get("type")
-        sub = TransferFunction2D._registry.get(name) if isinstance(name, str) else None
-        if sub is None:
-            raise ValueError(f"unknown 2D transfer function type {name!r} in key 'type' (known "
-                             f"types: {', '.join(sorted(TransferFunction2D._registry))})")
-        if cls is not TransferFunction2D and not issubclass(sub, cls):
-            raise ValueError(f"key 'type' is {name!r}, expected {cls.__name__!r}")
-        allowed = set(sub._required_keys) | {"type", "colormap"}
-        for key in sub._required_keys:
-            if key not in d:
-                raise ValueError(f"{name} dict is missing key {key!r} (expected keys "
-                                 f"{sorted(allowed)})")
-        for key in d:
-            if key not in allowed:
-                raise ValueError(f"{name} dict has unknown key {key!r} (expected keys "
-                                 f"{sorted(allowed)})")
-        return sub._from_fields(d)
-
-    def to_json(self, *, indent=None) -> str:
-        """JSON text of :meth:`to_dict` (exact round trip through :meth:`from_json`)."""
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
-
-    @classmethod
-    def from_json(cls, s):
-        """Rebuild from :meth:`to_json` text.
-
-        Raises
-        ------
-        TypeError
-            If ``s`` is not text.
-        ValueError
-            If it is not valid JSON or not a valid 2D transfer function.
-        """
-        check_instance(s, "s", (str, bytes, bytearray), what="JSON text (str)")
-        try:
-            d = json.loads(s)
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise ValueError(f"s is not valid JSON: {exc}") from exc
-        if not isinstance(d, dict):
-            raise ValueError(f"s must hold a JSON object, got {type(d).__name__}")
-        return cls.from_dict(d)
-
-    def save(self, path):
-        """Write :meth:`to_json` (indented) to ``path``."""
-        with open(os.fspath(path), "w", encoding="utf-8") as fh:
-            fh.write(self.to_json(indent=2) + "\n")
-
-    @classmethod
-    def load(cls, path):
-        """Read a transfer function written by :meth:`save`."""
-        with open(os.fspath(path), encoding="utf-8") as fh:
-            return cls.from_json(fh.read())
-
-    def __eq__(self, other):
-        if not isinstance(other, TransferFunction2D):
-            return NotImplemented
-        return type(self) is type(other) and self.to_dict() == other.to_dict()
-
-    def __hash__(self):
-        return hash(self.to_json())
+    def _points(self, bins):
+        return _grid_or_points(bins)
 
 
 def _vector(value, name, **bounds):
@@ -302,8 +163,8 @@ class GaussianMixture2D(TransferFunction2D):
                              f"components, got {m.shape[0]}, {s.shape[0]} and {a.size}")
         if a.size == 0:
             raise ValueError("a GaussianMixture2D needs at least 1 component, got 0")
+        super().__init__(colormap=colormap)
         self._means, self._sigmas, self._amplitudes = m, s, a
-        self._colormap = check_colormap(colormap)
 
     @property
     def means(self):
@@ -446,21 +307,10 @@ class GaussianMixture2D(TransferFunction2D):
                    np.column_stack([tf.sigmas, np.full(k, gs)]), tf.amplitudes,
                    colormap=tf.colormap)
 
-    def _fields(self):
-        return {"means": self._means.tolist(), "sigmas": self._sigmas.tolist(),
-                "amplitudes": [float(v) for v in self._amplitudes]}
-
-    @classmethod
-    def _from_fields(cls, d):
-        return cls(d["means"], d["sigmas"], d["amplitudes"], colormap=d.get("colormap"))
-
     def __repr__(self):
-        cm = "" if self._colormap is None else (
-            f", colormap={self._colormap!r}" if isinstance(self._colormap, str)
-            else f", colormap=<{self._colormap.shape[0]}x3 array>")
         return (f"GaussianMixture2D(means={self._means.tolist()}, "
                 f"sigmas={self._sigmas.tolist()}, "
-                f"amplitudes={[float(v) for v in self._amplitudes]}{cm})")
+                f"amplitudes={[float(v) for v in self._amplitudes]}{self._colormap_suffix()})")
 
 
 def types_2d() -> tuple:
@@ -474,12 +324,21 @@ def is_2d(tf) -> bool:
 
 
 def table_2d(value, bins, name, *, unit_interval=False):
-    """A float64 ``(Nv, Ng)`` table over the 2D bins.
+    """A float64 ``(Nv, Ng)`` table over the 2D bins: :func:`vdtf.transfer.table` with
+    ``bins`` a pair.
 
     ``value`` is a :class:`TransferFunction2D` (tabulated at the bin centres), a 1D
     :class:`~vdtf.TransferFunction` (its ``(Nv,)`` table broadcast along the gradient axis), or
     an array of shape ``(Nv, Ng)`` (or ``(Nv,)``, broadcast likewise) of finite numbers (in
     ``[0, 1]`` with ``unit_interval``). Messages name the argument ``name``.
+
+    Raises
+    ------
+    TypeError
+        If ``bins`` is not a pair (:func:`vdtf.validation.check_bins_2d`; a single integer
+        included) or ``value`` is of the wrong type.
+    ValueError
+        As for :func:`vdtf.transfer.table`.
 
     Examples
     --------
@@ -488,26 +347,7 @@ def table_2d(value, bins, name, *, unit_interval=False):
     >>> t.shape, bool((t[:, 0] == t[:, 2]).all())
     ((4, 3), True)
     """
-    nv, ng = check_bins_2d(bins)
-    if isinstance(value, TransferFunction2D):
-        return np.asarray(value.opacity((nv, ng)), dtype=np.float64)
-    if isinstance(value, TransferFunction):
-        return np.repeat(np.asarray(value.opacity(nv), dtype=np.float64)[:, None], ng, axis=1)
-    try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a 2D transfer function, a 1D TransferFunction or an "
-                        f"array of shape ({nv}, {ng}), got {describe(value)}") from None
-    if arr.shape == (nv,):
-        arr = np.repeat(arr[:, None], ng, axis=1)
-    if arr.shape != (nv, ng):
-        raise ValueError(f"{name} must have shape ({nv}, {ng}) (or ({nv},)) to match "
-                         f"bins=({nv}, {ng}), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must hold finite numbers")
-    if unit_interval and (arr.min() < 0.0 or arr.max() > 1.0):
-        raise ValueError(f"{name} given as an array of opacities must lie in [0, 1]")
-    return arr
+    return table(value, check_bins_2d(bins), name, unit_interval=unit_interval)
 
 
 def opacity_table_2d(tf, bins):
