@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .histogram import VisibilityHistogram
+from .histogram import HistogramBase, VisibilityHistogram
 from .transfer import TransferFunction
 from .validation import (MAX_BINS_2D, MAX_GRADIENT_BINS, MIN_BINS, check_value_range,
                          real_array)
@@ -12,7 +12,7 @@ from .validation import (MAX_BINS_2D, MAX_GRADIENT_BINS, MIN_BINS, check_value_r
 __all__ = ["VisibilityHistogram2D"]
 
 
-class VisibilityHistogram2D:
+class VisibilityHistogram2D(HistogramBase):
     """Visibility of each (value, gradient magnitude) bin from one viewpoint.
 
     ``values[b, c]`` is the summed visibility ``c_k = T_k·α_k`` (paper eq. 4) of every sample
@@ -30,7 +30,21 @@ class VisibilityHistogram2D:
         The volume's gradient normalization (:attr:`vdtf.Volume.gradient_range`, data units per
         world unit).
     method, tf, volume, info
-        As :class:`vdtf.VisibilityHistogram`.
+        As :class:`vdtf.VisibilityHistogram` (:class:`vdtf.histogram.HistogramBase`).
+
+    Raises
+    ------
+    TypeError
+        If ``values`` or a range is not made of real numbers.
+    ValueError
+        If ``values`` is not 2-D with finite, non-negative entries within the bin limits, or
+        a range is not two finite numbers ``lo < hi``.
+
+    Notes
+    -----
+    The shared contract (``values``, ``total``, ``normalized()``, ``value_edges``,
+    ``component_shares``, ``to_dict``, ``to_csv``, ``plot``, ``method``, ``info``, ``ndim``)
+    is :class:`vdtf.histogram.HistogramBase`'s; this class adds the gradient axis.
 
     Examples
     --------
@@ -41,6 +55,9 @@ class VisibilityHistogram2D:
     [0.0, 2.0, 4.0]
     """
 
+    ndim = 2
+    _plot = "plot_histogram_2d"
+
     def __init__(self, values, value_range, gradient_range, *, method="reference", tf=None,
                  volume=None, info=None):
         values = real_array(values, "values", ndim=2, ge=0.0,
@@ -50,58 +67,13 @@ class VisibilityHistogram2D:
             raise ValueError(f"values must have shape (Nv, Ng) with Nv >= {MIN_BINS}, "
                              f"{MIN_BINS} <= Ng <= {MAX_GRADIENT_BINS} and Nv·Ng <= "
                              f"{MAX_BINS_2D}, got {values.shape}")
-        values.setflags(write=False)
-        self._values = values
-        self.value_range = check_value_range(value_range)
+        super().__init__(values, value_range, method=method, tf=tf, volume=volume, info=info)
         self.gradient_range = check_value_range(gradient_range, "gradient_range")
-        self.method = str(method)
-        self.tf = tf
-        self.volume = volume
-        self.info = dict(info or {})
-
-    @property
-    def values(self) -> np.ndarray:
-        """Visibility per bin, float64 ``(Nv, Ng)``, pixel units (read-only)."""
-        return self._values
-
-    @property
-    def bins(self) -> tuple:
-        """``(Nv, Ng)``."""
-        return self._values.shape
-
-    @property
-    def shape(self) -> tuple:
-        """``(Nv, Ng)``."""
-        return self._values.shape
-
-    @property
-    def edges(self):
-        """``(value_edges (Nv + 1,), gradient_edges (Ng + 1,))`` in data units."""
-        return self.value_edges, self.gradient_edges
-
-    @property
-    def value_edges(self) -> np.ndarray:
-        """Value bin edges in data units, ``(Nv + 1,)``."""
-        lo, hi = self.value_range
-        n = self._values.shape[0]
-        return lo + (hi - lo) * np.arange(n + 1) / n
 
     @property
     def gradient_edges(self) -> np.ndarray:
         """Gradient-magnitude bin edges (data units per world unit), ``(Ng + 1,)``."""
-        lo, hi = self.gradient_range
-        n = self._values.shape[1]
-        return lo + (hi - lo) * np.arange(n + 1) / n
-
-    @property
-    def total(self) -> float:
-        """``Σ VH``: the summed alpha of the image, in pixels."""
-        return float(self._values.sum())
-
-    def normalized(self) -> np.ndarray:
-        """The VH divided by its total (all zeros when nothing is visible)."""
-        t = self.total
-        return np.zeros_like(self._values) if t <= 0.0 else self._values / t
+        return self._edges(self.gradient_range, self._values.shape[1])
 
     def marginal(self, axis="value"):
         """The visibility per value bin (a 1D :class:`vdtf.VisibilityHistogram`, summed over
@@ -123,43 +95,10 @@ class VisibilityHistogram2D:
             return self._values.sum(axis=0)
         raise ValueError(f"axis must be 'value' or 'gradient', got {axis!r}")
 
-    def component_shares(self, tf=None):
-        """Each component's share of the visibility (:func:`vdtf.shares.component_shares_2d`)."""
+    def _axes(self):
+        return [("gradient", self.gradient_edges)]
+
+    def _shares(self, normalized, tf):
         from .shares import component_shares_2d
 
-        tf = self.tf if tf is None else tf
-        if tf is None:
-            raise ValueError("component_shares needs the transfer function (tf=)")
-        return component_shares_2d(self.normalized(), tf)
-
-    def to_dict(self) -> dict:
-        """A JSON-ready dict: ranges, edges, values (rows: value bins), total, method."""
-        return {"method": self.method, "value_range": list(self.value_range),
-                "gradient_range": list(self.gradient_range),
-                "value_edges": self.value_edges.tolist(),
-                "gradient_edges": self.gradient_edges.tolist(),
-                "values": self._values.tolist(), "total": self.total}
-
-    def to_csv(self, path) -> None:
-        """Write ``value_lo,value_hi,gradient_lo,gradient_hi,visibility,normalized`` rows, one
-        per bin (value bins outer, gradient bins inner)."""
-        ve, ge = self.value_edges, self.gradient_edges
-        nv, ng = self.shape
-        vi, gi = np.meshgrid(np.arange(nv), np.arange(ng), indexing="ij")
-        vi, gi = vi.ravel(), gi.ravel()
-        table = np.column_stack([ve[vi], ve[vi + 1], ge[gi], ge[gi + 1],
-                                 self._values.ravel(), self.normalized().ravel()])
-        np.savetxt(path, table, delimiter=",", comments="", fmt="%.10g",
-                   header="value_lo,value_hi,gradient_lo,gradient_hi,visibility,normalized")
-
-    def plot(self, ax=None, tf=None, data_histogram=True, **kwargs):
-        """Draw the 2D VH as an image under the transfer function's contours, beside the data's
-        2D histogram: see :func:`vdtf.plot.plot_histogram_2d`."""
-        from .plot import plot_histogram_2d
-
-        return plot_histogram_2d(self, ax=ax, tf=tf, data_histogram=data_histogram, **kwargs)
-
-    def __repr__(self):
-        return (f"VisibilityHistogram2D(bins={self.shape}, total={self.total:.6g}, "
-                f"method={self.method!r}, value_range={self.value_range}, "
-                f"gradient_range={self.gradient_range})")
+        return component_shares_2d(normalized, tf)
