@@ -595,3 +595,223 @@ def test_repr_is_helpful():
         "GaussianMixture(means=[0.5], sigmas=[0.1], amplitudes=[1.0], colormap='gray')")
     assert "..." in repr(GaussianMixture(np.linspace(0, 1, 50), [0.1] * 50, [0.5] * 50))
     assert repr(Box(0.0, 0.5) + Triangle(0.5, 0.1)).startswith("Sum(Box(")
+
+
+# ---------------------------------------------------------------------------------------------
+# one contract for 1D and 2D: TransferFunctionBase, table, opacity_table
+# ---------------------------------------------------------------------------------------------
+
+def _tf2():
+    from vdtf.transfer2d import GaussianMixture2D
+
+    return GaussianMixture2D([[0.45, 0.3], [0.7, 0.7]], [[0.12, 0.2], [0.15, 0.15]], [0.5, 0.6],
+                             colormap="bone")
+
+
+ALL_1D = [GM, GaussianMixture([0.3], [0.1], [0.5], colormap=[[0, 0, 0], [1, 1, 1]]),
+          PiecewiseLinear([0.0, 0.5, 1.0], [0.0, 1.0, 0.25]), Box(-0.0, 0.5, 0.25),
+          Triangle(0.5, 0.25), Box(0.1, 0.2) + Triangle(0.3, 0.1, 0.5)]
+
+
+def test_both_kinds_derive_from_the_one_base_and_stay_disjoint():
+    from vdtf.transfer import TransferFunctionBase
+    from vdtf.transfer2d import TransferFunction2D
+
+    tf2 = _tf2()
+    for tf in ALL_1D:
+        assert isinstance(tf, TransferFunctionBase) and isinstance(tf, TransferFunction)
+        assert not isinstance(tf, TransferFunction2D) and tf.ndim == 1
+    assert isinstance(tf2, TransferFunctionBase) and isinstance(tf2, TransferFunction2D)
+    assert not isinstance(tf2, TransferFunction) and tf2.ndim == 2
+    assert issubclass(TransferFunction, TransferFunctionBase)
+    assert issubclass(TransferFunction2D, TransferFunctionBase)
+    assert not issubclass(TransferFunction2D, TransferFunction)
+    # the shared contract, on both kinds
+    for tf in ALL_1D + [tf2]:
+        assert tf.n_params == len(tf.param_names) == tf.params.size
+        assert tf.with_params(tf.params) == tf
+        assert tf.jacobian(np.array([0.5]) if tf.ndim == 1 else np.array([[0.5, 0.5]])).shape \
+            == (1, tf.n_params)
+        lo, hi, lo_open = tf.param_domain()
+        assert lo.shape == hi.shape == lo_open.shape == (tf.n_params,)
+    with pytest.raises(TypeError):
+        TransferFunctionBase()          # abstract
+
+
+def test_the_registries_hold_the_concrete_types_of_each_kind():
+    from vdtf.transfer2d import TransferFunction2D, types_2d
+
+    assert types_2d() == ("GaussianMixture2D",)
+    assert "TransferFunction2D" not in TransferFunction2D._registry
+    assert {"Box", "GaussianMixture", "PiecewiseLinear", "Sum", "Triangle"} <= \
+        set(TransferFunction._registry)
+    assert not set(TransferFunction._registry) & set(TransferFunction2D._registry)
+
+
+@pytest.mark.parametrize("bins", [2, 7, 64])
+def test_table_on_int_bins_is_the_old_bin_table(bins):
+    from vdtf.sampling import bin_table
+    from vdtf.transfer import table
+
+    for tf in ALL_1D:
+        got = table(tf, bins, "tf")
+        assert got.dtype == np.float64 and got.shape == (bins,)
+        np.testing.assert_array_equal(got, tf.opacity(bins))
+        np.testing.assert_array_equal(got, bin_table(tf, bins, "tf"))
+        np.testing.assert_array_equal(tf.table(bins), got)
+        np.testing.assert_array_equal(opacity_table(tf, bins), got)
+    arr = np.linspace(0.0, 1.0, bins)
+    np.testing.assert_array_equal(table(arr, bins, "importance"),
+                                  bin_table(arr, bins, "importance"))
+    np.testing.assert_array_equal(table(list(arr), bins, "importance"), arr)
+    assert table(arr, bins, "importance") is not arr       # a fresh array
+
+
+@pytest.mark.parametrize("bins", [(2, 2), (16, 8), (5, 3)])
+def test_table_on_pair_bins_is_the_old_table_2d(bins):
+    from vdtf.transfer import table
+    from vdtf.transfer2d import opacity_table_2d, table_2d
+
+    nv, ng = bins
+    tf2 = _tf2()
+    np.testing.assert_array_equal(table(tf2, bins, "tf"), tf2.opacity(bins))
+    np.testing.assert_array_equal(tf2.table(bins), tf2.opacity(bins))
+    for tf in ALL_1D:            # the old table_2d: the 1D table broadcast along the gradient
+        want = np.repeat(tf.opacity(nv)[:, None], ng, axis=1)
+        for got in (table(tf, bins, "tf"), tf.table(bins), table_2d(tf, bins, "tf"),
+                    opacity_table_2d(tf, bins), opacity_table(tf, bins)):
+            assert got.shape == bins and got.dtype == np.float64
+            np.testing.assert_array_equal(got, want)
+    arr = np.arange(nv * ng, dtype=np.float64).reshape(bins)
+    np.testing.assert_array_equal(table(arr, bins, "importance"), arr)
+    np.testing.assert_array_equal(table(np.arange(nv), list(bins), "importance"),
+                                  np.repeat(np.arange(nv, dtype=np.float64)[:, None], ng, axis=1))
+
+
+@pytest.mark.parametrize("call, exc, pattern", [
+    (lambda t: t(_tf2(), 16, "tf"), TypeError, r"tf is a 2D transfer function \(Gaussian"),
+    (lambda t: t("abc", 16, "importance"), TypeError,
+     r"importance must be a TransferFunction or an array of 16 numbers, got 'abc' \(str\)"),
+    (lambda t: t(None, (4, 2), "target"), TypeError,
+     r"target must be a 2D transfer function, a 1D TransferFunction or an array of shape "
+     r"\(4, 2\) \(or \(4,\)\), got None"),
+    (lambda t: t(np.ones(4, complex), 4, "importance"), TypeError, "importance.*complex"),
+    (lambda t: t(np.ones(3), 16, "importance"), ValueError,
+     r"importance must have shape \(16,\) to match bins=16, got shape \(3,\)"),
+    (lambda t: t(np.ones((3, 2)), (4, 2), "importance"), ValueError,
+     r"importance must have shape \(4, 2\) \(or \(4,\)\) to match bins=\(4, 2\), got shape "
+     r"\(3, 2\)"),
+    (lambda t: t([0.0, np.nan, 1.0], 3, "importance"), ValueError,
+     r"importance must hold finite numbers, got nan at \[1\]"),
+    (lambda t: t([0.0, 1.5], 2, "tf", unit_interval=True), ValueError,
+     r"tf given as an array of opacities must lie in \[0, 1\], got values in \[0.0, 1.5\]"),
+    (lambda t: t(GM, 2.5, "tf"), TypeError, r"bins must be an integer N .* or a pair"),
+    (lambda t: t(GM, 1, "tf"), ValueError, "bins"),
+    (lambda t: t(GM, (4, 2, 1), "tf"), ValueError, "bins must be .* got 3 entries"),
+    (lambda t: t(GM, (4, 1), "tf"), ValueError, r"bins\[1\] \(gradient bins Ng\)"),
+    (lambda t: t(GM, "16", "tf"), TypeError, "bins"),
+])
+def test_table_errors_name_the_argument_the_value_and_what_is_expected(call, exc, pattern):
+    from vdtf.transfer import table
+
+    with pytest.raises(exc, match=pattern):
+        call(table)
+
+
+def test_table_keeps_an_array_in_the_unit_interval_only_when_asked():
+    from vdtf.transfer import table
+
+    np.testing.assert_array_equal(table([-1.0, 2.0], 2, "importance"), [-1.0, 2.0])
+    with pytest.raises(ValueError, match="opacities"):
+        opacity_table([-1.0, 0.5], 2)
+    np.testing.assert_array_equal(opacity_table([0.0, 0.5], (2, 3)),
+                                  [[0.0] * 3, [0.5] * 3])
+
+
+def test_opacity_table_takes_pair_bins_and_2d_transfer_functions():
+    tf2 = _tf2()
+    np.testing.assert_array_equal(opacity_table(tf2, (16, 8)), tf2.opacity((16, 8)))
+    with pytest.raises(TypeError, match="tf is a 2D transfer function"):
+        opacity_table(tf2, 16)
+    with pytest.raises(TypeError, match="tf must"):
+        opacity_table(object(), (16, 8))
+
+
+@pytest.mark.parametrize("tf", ALL_1D, ids=lambda tf: type(tf).__name__)
+def test_json_round_trip_of_1d_through_the_shared_base(tf, tmp_path):
+    from vdtf.transfer import TransferFunctionBase
+
+    text = tf.to_json()
+    for reader in (TransferFunctionBase, TransferFunction, type(tf)):
+        back = reader.from_json(text)
+        assert type(back) is type(tf) and back == tf and hash(back) == hash(tf)
+        assert back.to_json() == text
+        assert reader.from_dict(tf.to_dict()) == tf
+    tf.save(tmp_path / "tf.json")
+    assert TransferFunctionBase.load(tmp_path / "tf.json") == tf
+
+
+def test_json_round_trip_of_2d_through_the_shared_base(tmp_path):
+    from vdtf.transfer import TransferFunctionBase
+    from vdtf.transfer2d import GaussianMixture2D, TransferFunction2D
+
+    tf2 = _tf2()
+    text = tf2.to_json()
+    # the format is the one written before the base was shared
+    assert json.loads(text) == {"type": "GaussianMixture2D", "means": [[0.45, 0.3], [0.7, 0.7]],
+                                "sigmas": [[0.12, 0.2], [0.15, 0.15]],
+                                "amplitudes": [0.5, 0.6], "colormap": "bone"}
+    for reader in (TransferFunctionBase, TransferFunction2D, GaussianMixture2D):
+        back = reader.from_json(text)
+        assert back == tf2 and back.to_json() == text and hash(back) == hash(tf2)
+    tf2.save(tmp_path / "tf2.json")
+    assert TransferFunction2D.load(tmp_path / "tf2.json") == tf2
+    assert TransferFunctionBase.load(tmp_path / "tf2.json") == tf2
+    # each family reads only its own kind, and says which types it knows
+    with pytest.raises(ValueError, match="unknown transfer function type 'GaussianMixture2D'"):
+        TransferFunction.from_json(text)
+    with pytest.raises(ValueError, match="unknown 2D transfer function type 'Box'.*"
+                                         "GaussianMixture2D"):
+        TransferFunction2D.from_json(Box(0.0, 0.5).to_json())
+    with pytest.raises(ValueError, match="unknown 2D transfer function type 'Box'"):
+        GaussianMixture2D.from_json(Box(0.0, 0.5).to_json())
+    with pytest.raises(ValueError, match="key 'type' is 'Box', expected 'GaussianMixture'"):
+        GaussianMixture.from_json(Box(0.0, 0.5).to_json())
+    with pytest.raises(ValueError, match="GaussianMixture2D dict has unknown key 'extra'"):
+        TransferFunction2D.from_dict(dict(tf2.to_dict(), extra=1))
+    with pytest.raises(ValueError, match="2D transfer function dict is missing key 'type'"):
+        TransferFunction2D.from_dict({"means": [[0.5, 0.5]]})
+    bad = tmp_path / "bad.json"
+    bad.write_text("[1, 2]")
+    with pytest.raises(ValueError, match=r"bad.json: expected a JSON object describing a 2D "
+                                         r"transfer function, got list"):
+        TransferFunction2D.load(bad)
+
+
+def test_json_files_written_before_the_shared_base_still_load():
+    from vdtf.transfer2d import TransferFunction2D
+
+    old_1d = ('{"type": "Sum", "terms": [{"type": "Box", "lo": 0.1, "hi": 0.2, "amplitude": 1.0,'
+              ' "colormap": null}, {"type": "Triangle", "center": 0.3, "half_width": 0.1, '
+              '"amplitude": 0.5, "colormap": null}], "colormap": null}')
+    assert TransferFunction.from_json(old_1d) == Box(0.1, 0.2) + Triangle(0.3, 0.1, 0.5)
+    assert TransferFunction.from_json(old_1d).to_json() == old_1d
+    assert TransferFunction.from_dict({"type": "Box", "lo": 0.1, "hi": 0.2}) == Box(0.1, 0.2)
+    old_2d = ('{"type": "GaussianMixture2D", "means": [[0.5, 0.8]], "sigmas": [[0.1, 0.2]], '
+              '"amplitudes": [0.7], "colormap": null}')
+    tf2 = TransferFunction2D.from_json(old_2d)
+    assert tf2.to_json() == old_2d and tf2.n_params == 5
+
+
+def test_colors_over_int_and_pair_bins_on_both_kinds():
+    tf1 = GaussianMixture([0.3], [0.1], [0.5], colormap="gray")
+    tf2 = _tf2()
+    c1 = tf1.colors(8)
+    np.testing.assert_array_equal(c1, colormap_table("gray", 8))
+    c12 = tf1.colors((8, 3))
+    assert c12.shape == (8, 3, 3) and np.array_equal(c12[:, 2], c1)
+    np.testing.assert_array_equal(tf2.colors((8, 3))[:, 1], colormap_table("bone", 8))
+    assert tf2.colors().shape == (256, 64, 3)
+    np.testing.assert_array_equal(GM.colors(4, default="bone"), colormap_table("bone", 4))
+    with pytest.raises(TypeError, match="bins"):
+        GM.colors(2.5)
