@@ -181,6 +181,85 @@ def test_histogram_2d_object(tmp_path):
     np.testing.assert_array_equal(same.values, vh.values)
 
 
+# ---------------------------------------------------------------------- one histogram base
+def _histograms():
+    from vdtf.histogram import VisibilityHistogram
+
+    tf1 = vdtf.GaussianMixture([0.25, 0.75], [0.05, 0.05], [0.5, 0.5])
+    tf2 = GaussianMixture2D([[0.25, 0.5], [0.75, 0.5]], [[0.05, 0.3], [0.05, 0.3]], [0.5, 0.5])
+    h1 = VisibilityHistogram(np.array([3.0, 0.0, 0.0, 1.0]), (0, 2), tf=tf1, info={"n": 1},
+                             method="scatter")
+    h2 = VisibilityHistogram2D(np.array([[1.0, 2.0], [0.0, 0.0], [0.0, 0.0], [0.5, 0.5]]),
+                               (0, 2), (0, 3), tf=tf2, info={"n": 2}, method="compute")
+    return h1, h2
+
+
+def test_both_histograms_share_the_base_contract():
+    from vdtf.histogram import HistogramBase, VisibilityHistogram
+
+    h1, h2 = _histograms()
+    assert isinstance(h1, HistogramBase) and isinstance(h2, HistogramBase)
+    assert not isinstance(h2, VisibilityHistogram) and not isinstance(h1, VisibilityHistogram2D)
+    assert (h1.ndim, h2.ndim) == (1, 2)
+    assert (h1.bins, h2.bins, h1.shape, h2.shape) == (4, (4, 2), (4,), (4, 2))
+    assert (h1.method, h2.method, h1.info, h2.info) == ("scatter", "compute", {"n": 1}, {"n": 2})
+    for h in (h1, h2):
+        assert h.total == 4.0 and not h.values.flags.writeable
+        np.testing.assert_array_equal(h.normalized(), h.values / 4.0)
+        np.testing.assert_array_equal(h.value_edges, [0.0, 0.5, 1.0, 1.5, 2.0])
+        shares = h.component_shares()
+        assert shares.shape == (2,) and shares.sum() == pytest.approx(1.0)
+        np.testing.assert_allclose(shares, [0.75, 0.25], atol=1e-9)
+        with pytest.raises(ValueError, match=r"component_shares needs the transfer function"):
+            type(h)(h.values, *([h.value_range] if h.ndim == 1 else
+                                [h.value_range, h.gradient_range])).component_shares()
+    # edges: an array in 1D, a (value, gradient) pair in 2D
+    np.testing.assert_array_equal(h1.edges, h1.value_edges)
+    ve, ge = h2.edges
+    np.testing.assert_array_equal(ve, h2.value_edges)
+    np.testing.assert_array_equal(ge, [0.0, 1.5, 3.0])
+    # zero visibility normalizes to zeros in both
+    for h in (vdtf.VisibilityHistogram(np.zeros(4), (0, 1)),
+              VisibilityHistogram2D(np.zeros((4, 2)), (0, 1), (0, 1))):
+        assert h.total == 0.0 and not h.normalized().any()
+
+
+def test_both_histograms_export_through_the_base(tmp_path):
+    h1, h2 = _histograms()
+    d1, d2 = h1.to_dict(), h2.to_dict()
+    assert list(d1) == ["method", "value_range", "edges", "values", "normalized", "total"]
+    assert list(d2) == ["method", "value_range", "gradient_range", "value_edges",
+                        "gradient_edges", "values", "normalized", "total"]
+    assert d2["gradient_edges"] == [0.0, 1.5, 3.0] and d2["values"][0] == [1.0, 2.0]
+    assert d1["normalized"] == h1.normalized().tolist()
+    assert d2["normalized"] == h2.normalized().tolist() and d2["total"] == 4.0
+    h1.to_csv(tmp_path / "h1.csv")
+    h2.to_csv(tmp_path / "h2.csv")
+    lines1 = (tmp_path / "h1.csv").read_text().splitlines()
+    lines2 = (tmp_path / "h2.csv").read_text().splitlines()
+    assert lines1[0] == "lo,hi,visibility,normalized" and lines1[1] == "0,0.5,3,0.75"
+    assert lines2[0] == "value_lo,value_hi,gradient_lo,gradient_hi,visibility,normalized"
+    assert lines2[1:3] == ["0,0.5,0,1.5,1,0.25", "0,0.5,1.5,3,2,0.5"]
+    assert len(lines1) == 5 and len(lines2) == 9
+    assert repr(h1) == ("VisibilityHistogram(bins=4, total=4, method='scatter', "
+                        "value_range=(0.0, 2.0))")
+    assert repr(h2) == ("VisibilityHistogram2D(bins=(4, 2), total=4, method='compute', "
+                        "value_range=(0.0, 2.0), gradient_range=(0.0, 3.0))")
+
+
+def test_both_histograms_plot_through_the_base():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    h1, h2 = _histograms()
+    for h in (h1, h2):
+        out = h.plot(data_histogram=False)
+        assert out is not None
+    plt.close("all")
+
+
 def test_adjoint_2d_against_central_differences():
     rng = np.random.default_rng(1)
     table = np.clip(TF2.opacity(BINS), 0.02, 0.9)
