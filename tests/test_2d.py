@@ -17,6 +17,8 @@ from vdtf.validation import MAX_GRADIENT_BINS, check_bins_2d
 
 BINS = (16, 8)
 KW = dict(bins=BINS, slices=24)
+# the energy and the optimizer run on the float64 reference unless a test names the GPU
+REF = dict(KW, renderer="reference")
 
 
 def _volume(shape=(12, 13, 14), spacing=(1.0, 0.8, 1.2), seed=0):
@@ -284,8 +286,8 @@ def test_adjoint_2d_against_central_differences():
 def test_energy_2d_adjoint_matches_finite_differences(extra):
     target = GaussianMixture2D([[0.4, 0.35], [0.7, 0.6]], [[0.12, 0.2], [0.2, 0.15]],
                                [0.4, 0.7])
-    ea = energy.evaluate(VOL, TF2, CAM, target=target, **KW, **extra)
-    ef = energy.evaluate(VOL, TF2, CAM, target=target, gradient="fd", **KW, **extra)
+    ea = energy.evaluate(VOL, TF2, CAM, target=target, **REF, **extra)
+    ef = energy.evaluate(VOL, TF2, CAM, target=target, gradient="fd", **REF, **extra)
     assert ea.total == pytest.approx(ef.total, rel=1e-12)
     assert ea.terms["S"] > 0 and ea.opacity.shape == BINS and ea.target.shape == BINS
     assert ea.grad.shape == (10,)
@@ -294,16 +296,17 @@ def test_energy_2d_adjoint_matches_finite_differences(extra):
 
 
 def test_energy_with_a_1d_tf_over_2d_bins_equals_1d():
-    e2 = energy.evaluate(VOL, TF1, CAM, visibility_target=[0.5, 0.5], **KW)
-    e1 = energy.evaluate(VOL, TF1, CAM, visibility_target=[0.5, 0.5], bins=BINS[0], slices=24)
+    e2 = energy.evaluate(VOL, TF1, CAM, visibility_target=[0.5, 0.5], **REF)
+    e1 = energy.evaluate(VOL, TF1, CAM, visibility_target=[0.5, 0.5], bins=BINS[0], slices=24,
+                        renderer="reference")
     assert e2.total == pytest.approx(e1.total, rel=1e-9)
     np.testing.assert_allclose(e2.grad, e1.grad, rtol=1e-7, atol=1e-12)
 
 
 def test_optimize_2d_towards_visibility_target():
-    start = energy.evaluate(VOL, TF2, CAM, visibility_target=[0.3, 0.7], **KW)
+    start = energy.evaluate(VOL, TF2, CAM, visibility_target=[0.3, 0.7], **REF)
     res = vdtf.optimize(VOL, TF2, CAM, visibility_target=[0.3, 0.7], options={"maxiter": 6},
-                        **KW)
+                        **REF)
     assert isinstance(res.tf, GaussianMixture2D)
     assert res.fun < start.total
     assert abs(res.shares[0] - 0.3) < abs(start.shares[0] - 0.3)
@@ -360,9 +363,9 @@ def test_gpu_2d_marginal_gradient_and_render(renderer):
 def test_gpu_gradient_texture_only_for_2d(renderer):
     vol = _volume(seed=3)
     renderer.visibility_histogram(vol, TF1, CAM, bins=16, slices=8, method="compute")
-    assert renderer._textures.gradmag is None and renderer._textures.gradient is None
+    assert renderer.textures.gradmag is None and renderer.textures.gradient is None
     renderer.visibility_histogram_2d(vol, TF2, CAM, bins=BINS, slices=8, method="compute")
-    assert renderer._textures.gradmag is not None and renderer._textures.gradient is None
+    assert renderer.textures.gradmag is not None and renderer.textures.gradient is None
 
 
 def test_gpu_2d_bad_input(renderer):
@@ -504,7 +507,7 @@ def test_2d_editor_sliders_feedback_and_optimize(renderer):
 
 def test_2d_refuses_preintegration_clearly():
     with pytest.raises(ValueError, match="not available for 2D bins"):
-        energy.evaluate(VOL, TF2, CAM, integration="preintegrated", **KW)
+        energy.evaluate(VOL, TF2, CAM, integration="preintegrated", **REF)
 
 
 def test_gpu_2d_on_a_downsampled_upload(gl_context):
@@ -540,4 +543,4 @@ def test_2d_texture_beyond_the_budget_names_it(gl_context):
             r.visibility_histogram_2d(vol, TF2, cam, bins=(16, 8), slices=8, method="compute")
     with vdtf.Renderer(context=gl_context, memory_budget=48 * 2**10) as r:   # exactly: fits
         vh = r.visibility_histogram_2d(vol, TF2, cam, bins=(16, 8), slices=8, method="compute")
-        assert vh.total > 0 and r._textures.nbytes == 48 * 2**10
+        assert vh.total > 0 and r.textures.nbytes == 48 * 2**10

@@ -11,6 +11,8 @@ from vdtf import energy
 from vdtf.shares import component_shares, responsibilities
 
 KW = dict(bins=48, slices=32)
+# the energy and the optimizer run on the float64 reference unless a test names the GPU
+REF = dict(KW, renderer="reference")
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +74,7 @@ def test_new_terms_match_central_differences(shells, cam, case):
     tf = three_bells()
     theta = tf.params.copy()
     theta[2], theta[5] = 0.05, 0.3                      # away from the start
-    kw = dict(KW)
+    kw = dict(REF)
     camera = cam
     if case == "shares":
         kw["visibility_target"] = [0.2, 0.3, 0.5]
@@ -106,11 +108,11 @@ def test_new_terms_match_central_differences(shells, cam, case):
 def test_divergence_is_zero_at_the_target(shells, cam):
     tf = three_bells()
     s = vdtf.reference.visibility_histogram(shells, tf, cam, **KW).component_shares(tf)
-    e = energy.evaluate(shells, tf, cam, visibility_target=s, **KW)
+    e = energy.evaluate(shells, tf, cam, visibility_target=s, **REF)
     assert abs(e.terms["V"]) < 1e-9
     np.testing.assert_allclose(e.shares, s, rtol=1e-12)
     # a target that differs costs KL > 0
-    e2 = energy.evaluate(shells, tf, cam, visibility_target=[1, 1, 1], **KW)
+    e2 = energy.evaluate(shells, tf, cam, visibility_target=[1, 1, 1], **REF)
     t = np.full(3, 1 / 3)
     assert e2.terms["V"] == pytest.approx(float(np.sum(t * np.log(t / s))), rel=1e-9)
 
@@ -120,8 +122,8 @@ def test_divergence_is_zero_at_the_target(shells, cam):
 def test_two_copies_of_a_view_equal_that_view(shells, cam):
     tf = three_bells((0.4, 0.5, 0.6))
     for extra in ({}, {"visibility_target": [0.2, 0.3, 0.5]}):
-        one = energy.evaluate(shells, tf, cam, **KW, **extra)
-        two = energy.evaluate(shells, tf, [cam, cam], **KW, **extra)
+        one = energy.evaluate(shells, tf, cam, **REF, **extra)
+        two = energy.evaluate(shells, tf, [cam, cam], **REF, **extra)
         assert two.total == pytest.approx(one.total, rel=1e-14)
         np.testing.assert_allclose(two.grad, one.grad, rtol=1e-12, atol=1e-15)
         assert isinstance(two.histogram, list) and len(two.histogram) == 2
@@ -130,9 +132,9 @@ def test_two_copies_of_a_view_equal_that_view(shells, cam):
 def test_view_weights_weigh_the_views(shells, cam):
     tf = three_bells((0.4, 0.5, 0.6))
     other = vdtf.Camera.orbit(200, -60, size=(20, 20))
-    a = energy.evaluate(shells, tf, cam, **KW)
-    b = energy.evaluate(shells, tf, other, **KW)
-    ab = energy.evaluate(shells, tf, [cam, other], view_weights=[1, 3], **KW)
+    a = energy.evaluate(shells, tf, cam, **REF)
+    b = energy.evaluate(shells, tf, other, **REF)
+    ab = energy.evaluate(shells, tf, [cam, other], view_weights=[1, 3], **REF)
     assert ab.terms["V"] == pytest.approx(0.25 * a.terms["V"] + 0.75 * b.terms["V"], rel=1e-12)
     np.testing.assert_allclose(ab.shares, 0.25 * a.shares + 0.75 * b.shares, rtol=1e-12)
 
@@ -141,7 +143,7 @@ def test_optimize_for_a_sphere_of_views(shells):
     tf = three_bells()
     cams = vdtf.Camera.sphere(3, size=(16, 16))
     res = vdtf.optimize(shells, tf, cams, visibility_target=[0.3, 0.3, 0.4], fit="amplitudes",
-                        options={"maxiter": 15}, **KW)
+                        options={"maxiter": 15}, **REF)
     assert len(res.histogram) == 3
     assert np.max(np.abs(res.shares - [0.3, 0.3, 0.4])) < 0.05
     per_view = [h.component_shares(res.tf) for h in res.histogram]
@@ -155,7 +157,7 @@ def test_fit_masks_hold_exactly(shells, cam, method):
     tf = three_bells((0.3, 0.4, 0.5))
     for fit in ("amplitudes", "means", "sigmas", np.array([True, False, False] * 3)):
         res = vdtf.optimize(shells, tf, cam, method=method, fit=fit, options={"maxiter": 4},
-                            importance=vdtf.GaussianMixture([0.8], [0.05], [1.0]), **KW)
+                            importance=vdtf.GaussianMixture([0.8], [0.05], [1.0]), **REF)
         mask = vdtf.energy.check_fit(fit, tf)
         np.testing.assert_array_equal(res.x[~mask], tf.params[~mask])
         if method != "BFGS":            # (BFGS takes no bounds; it may stop at the start)
@@ -170,7 +172,7 @@ def test_hard_bounds_hold_exactly(shells, cam, method):
     lo[2::3] = 0.25                               # no peak below 0.25
     res = vdtf.optimize(shells, tf, cam, method=method, bounds=(lo, hi), context=None,
                         importance=vdtf.GaussianMixture([0.8], [0.05], [1.0]),
-                        options={"maxiter": 10}, **KW)
+                        options={"maxiter": 10}, **REF)
     assert np.all(res.x >= lo) and np.all(res.x <= hi)
     assert res.x[2] == 0.25                       # E_V pushes the outer peak onto its bound
     for h in res.history:
@@ -203,7 +205,7 @@ def test_context_promise(name, vol, tf):
     cam = vdtf.Camera.orbit(30, 20, size=(24, 24))
     imp = vdtf.GaussianMixture([tf.means[2]], [tf.sigmas[2]], [1.0])
     res = vdtf.optimize(vol, tf, cam, importance=imp, method="cg", options={"maxiter": 20},
-                        **KW)
+                        **REF)
     start, end = res.start_shares, res.shares
     kept = start >= 0.05
     assert kept.sum() >= 2
@@ -212,7 +214,7 @@ def test_context_promise(name, vol, tf):
     lo, hi = vdtf.energy.start_bounds(tf)
     assert np.all(res.x >= lo) and np.all(res.x <= hi)
     bare = vdtf.optimize(vol, tf, cam, importance=imp, method="cg", context=None,
-                         options={"maxiter": 20}, **KW)
+                         options={"maxiter": 20}, **REF)
     assert np.any(bare.shares[kept] < 0.01)
 
 
@@ -230,7 +232,7 @@ def test_target_reached_from_a_cold_start():
     assert start[2] < 1e-4
     target = np.array([0.2, 0.3, 0.5])
     res = vdtf.optimize(vol, tf, cam, visibility_target=target, fit="amplitudes", method="cg",
-                        options={"maxiter": 40}, **kw)
+                        options={"maxiter": 40}, renderer="reference", **kw)
     assert np.max(np.abs(res.shares - target)) < 0.05, res.shares
     assert res.x[2] < 0.01 * tf.amplitudes[0]                 # the outer peak 100x fainter
     np.testing.assert_allclose(res.start_shares, start, rtol=1e-12)
@@ -240,11 +242,11 @@ def test_gpu_targets_agree_with_the_reference(renderer, shells, cam):
     tf = three_bells()
     kw = dict(KW, visibility_target=[0.2, 0.3, 0.5], fit="amplitudes", options={"maxiter": 6})
     gpu = vdtf.optimize(shells, tf, cam, renderer=renderer, **kw)
-    ref = vdtf.optimize(shells, tf, cam, **kw)
+    ref = vdtf.optimize(shells, tf, cam, renderer="reference", **kw)
     np.testing.assert_allclose(gpu.shares, ref.shares, atol=1e-3)
     e_gpu = energy.evaluate(shells, tf, cam, renderer=renderer, visibility_target=[0.2, 0.3, 0.5],
                             **KW)
-    e_ref = energy.evaluate(shells, tf, cam, visibility_target=[0.2, 0.3, 0.5], **KW)
+    e_ref = energy.evaluate(shells, tf, cam, visibility_target=[0.2, 0.3, 0.5], **REF)
     np.testing.assert_allclose(e_gpu.grad, e_ref.grad, rtol=1e-3, atol=1e-4)
 
 
@@ -268,17 +270,17 @@ def test_gpu_targets_agree_with_the_reference(renderer, shells, cam):
 ])
 def test_bad_design_input(shells, cam, kwargs, exc, words):
     with pytest.raises(exc, match=words):
-        energy.evaluate(shells, three_bells(), cam, **KW, **kwargs)
+        energy.evaluate(shells, three_bells(), cam, **REF, **kwargs)
     with pytest.raises(exc, match=words):
-        vdtf.optimize(shells, three_bells(), cam, **KW, **kwargs)
+        vdtf.optimize(shells, three_bells(), cam, **REF, **kwargs)
 
 
 def test_bad_cameras(shells, cam):
     with pytest.raises(ValueError, match="empty"):
-        energy.evaluate(shells, three_bells(), [], **KW)
+        energy.evaluate(shells, three_bells(), [], **REF)
     with pytest.raises(TypeError, match=r"camera\[1\]"):
-        energy.evaluate(shells, three_bells(), [cam, "front"], **KW)
+        energy.evaluate(shells, three_bells(), [cam, "front"], **REF)
     with pytest.raises(TypeError, match="sequence"):
-        vdtf.optimize(shells, three_bells(), 42, **KW)
+        vdtf.optimize(shells, three_bells(), 42, **REF)
     with pytest.raises(ValueError, match="held fixed"):
-        vdtf.explore(shells, three_bells(), cam, parameter="mean[0]", fit="amplitudes", **KW)
+        vdtf.explore(shells, three_bells(), cam, parameter="mean[0]", fit="amplitudes", **REF)

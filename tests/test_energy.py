@@ -14,6 +14,8 @@ from vdtf.energy import Objective, evaluate
 
 SIZE = (24, 24)
 KW = dict(bins=64, slices=32)
+# the energy and the optimizer run on the float64 reference unless a test names the GPU
+REF = dict(KW, renderer="reference")
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +73,7 @@ def rel_err(a, b):
 
 def test_default_target_is_the_tf_itself(vol, cam, tf):
     # O defaults to tf, so A = O and E_S = 0; I defaults to O
-    e = evaluate(vol, tf, cam, **KW)
+    e = evaluate(vol, tf, cam, **REF)
     assert e.terms["S"] == 0.0
     np.testing.assert_array_equal(e.target, tf.opacity(64))
     np.testing.assert_array_equal(e.importance, e.target)
@@ -80,30 +82,30 @@ def test_default_target_is_the_tf_itself(vol, cam, tf):
 
 def test_similarity_term_is_the_mean_squared_difference(vol, cam, tf):
     # E_S = (1/N) Σ (A - O)² (eq. 5 averaged over the bins), with O = 0: the mean of A²
-    e = evaluate(vol, tf, cam, target=np.zeros(64), weights=(1, 0, 0), **KW)
+    e = evaluate(vol, tf, cam, target=np.zeros(64), weights=(1, 0, 0), **REF)
     a = gaussians(tf, 64)
     assert e.terms["S"] == pytest.approx(np.mean(a ** 2), rel=1e-12)
     # and with a target transfer function
     o = vdtf.GaussianMixture([0.35], [0.1], [0.5])
-    e = evaluate(vol, tf, cam, target=o, **KW)
+    e = evaluate(vol, tf, cam, target=o, **REF)
     assert e.terms["S"] == pytest.approx(np.mean((a - gaussians(o, 64)) ** 2), rel=1e-12)
     # the same target as a table gives the same number
-    e2 = evaluate(vol, tf, cam, target=o.opacity(64), **KW)
+    e2 = evaluate(vol, tf, cam, target=o.opacity(64), **REF)
     assert e2.terms["S"] == e.terms["S"]
 
 
 def test_visibility_term_is_minus_the_weighted_normalized_histogram(vol, cam, tf):
     vh = vdtf.reference.visibility_histogram(vol, tf, cam, **KW)
     # importance 1 everywhere: Σ VHn = 1, so E_V = -1
-    e = evaluate(vol, tf, cam, importance=np.ones(64), **KW)
+    e = evaluate(vol, tf, cam, importance=np.ones(64), **REF)
     assert e.terms["V"] == pytest.approx(-1.0, abs=1e-12)
     # importance = indicator of bin 20: E_V = -VHn[20]
     ind = np.zeros(64)
     ind[20] = 1.0
-    e = evaluate(vol, tf, cam, importance=ind, **KW)
+    e = evaluate(vol, tf, cam, importance=ind, **REF)
     assert e.terms["V"] == pytest.approx(-vh.normalized()[20], rel=1e-12)
     # default importance O = A: E_V = -Σ A·VHn
-    e = evaluate(vol, tf, cam, **KW)
+    e = evaluate(vol, tf, cam, **REF)
     assert e.terms["V"] == pytest.approx(-(gaussians(tf, 64) @ vh.normalized()), rel=1e-12)
     assert e.visibility == -e.terms["V"]
     np.testing.assert_allclose(e.histogram.values, vh.values, rtol=1e-13)
@@ -113,19 +115,19 @@ def test_constraint_term_by_hand(vol, cam):
     # θ = (μ, σ, a) = (-0.2, 1.5, 0.5) with bounds μ∈[0,1], σ∈[1e-3,1], a∈[0,1]:
     # E_C = 0.2² + 0.5² = 0.29, ∂E_C/∂θ = (-0.4, 1.0, 0)
     tf = vdtf.GaussianMixture([-0.2], [1.5], [0.5])
-    e = evaluate(vol, tf, cam, weights=(0, 0, 1), bounds=tf.default_bounds(), **KW)
+    e = evaluate(vol, tf, cam, weights=(0, 0, 1), bounds=tf.default_bounds(), **REF)
     assert e.terms["C"] == pytest.approx(0.29, rel=1e-14)
     assert e.total == pytest.approx(0.29, rel=1e-14)
     np.testing.assert_allclose(e.grad, [-0.4, 1.0, 0.0], rtol=1e-14, atol=1e-15)
     # inside the bounds it is 0
-    assert evaluate(vol, vdtf.GaussianMixture([0.5], [0.1], [0.5]), cam, **KW).terms["C"] == 0
+    assert evaluate(vol, vdtf.GaussianMixture([0.5], [0.1], [0.5]), cam, **REF).terms["C"] == 0
 
 
 def test_total_is_the_weighted_sum(vol, cam, tf):
     o = vdtf.GaussianMixture([0.4], [0.2], [0.3])
     w = (0.3, 2.0, 5.0)
     bounds = (np.full(9, 0.2), np.full(9, 0.6))     # violated by several parameters
-    e = evaluate(vol, tf, cam, target=o, weights=w, bounds=bounds, **KW)
+    e = evaluate(vol, tf, cam, target=o, weights=w, bounds=bounds, **REF)
     assert e.terms["C"] > 0
     t = e.terms
     assert e.total == pytest.approx(0.3 * t["S"] + 2.0 * t["V"] + 5.0 * t["C"], rel=1e-14)
@@ -137,22 +139,22 @@ def test_total_is_the_weighted_sum(vol, cam, tf):
 
 def test_bounds_formats_agree(vol, cam, tf):
     lo, hi = np.full(9, 0.2), np.full(9, 0.6)
-    ref = evaluate(vol, tf, cam, bounds=(lo, hi), gradient=None, **KW).terms["C"]
+    ref = evaluate(vol, tf, cam, bounds=(lo, hi), gradient=None, **REF).terms["C"]
     pairs = [(0.2, 0.6)] * 9
-    assert evaluate(vol, tf, cam, bounds=pairs, gradient=None, **KW).terms["C"] == ref
+    assert evaluate(vol, tf, cam, bounds=pairs, gradient=None, **REF).terms["C"] == ref
     assert evaluate(vol, tf, cam, bounds=scipy.optimize.Bounds(lo, hi), gradient=None,
-                    **KW).terms["C"] == ref
-    assert evaluate(vol, tf, cam, bounds=(0.2, 0.6), gradient=None, **KW).terms["C"] == ref
+                    **REF).terms["C"] == ref
+    assert evaluate(vol, tf, cam, bounds=(0.2, 0.6), gradient=None, **REF).terms["C"] == ref
     # None means unbounded
     assert evaluate(vol, tf, cam, bounds=[(None, None)] * 9, gradient=None,
-                    **KW).terms["C"] == 0.0
+                    **REF).terms["C"] == 0.0
 
 
 def test_gradient_none_and_info(vol, cam, tf):
-    e = evaluate(vol, tf, cam, gradient=None, **KW)
+    e = evaluate(vol, tf, cam, gradient=None, **REF)
     assert e.grad is None and e.gradient is None
     assert e.info["passes"] == 1
-    e = evaluate(vol, tf, cam, gradient="fd", **KW)
+    e = evaluate(vol, tf, cam, gradient="fd", **REF)
     # central differences: one histogram at θ and two per parameter
     assert e.info["passes"] == 1 + 2 * 9
     assert e.info["fd_steps"].shape == (9,)
@@ -173,7 +175,7 @@ def test_adjoint_matches_central_differences(vol, cam, seed):
     assert tf.opacity(bins_for(tf)).max() <= 0.99
     bins = bins_for(tf)
     target = random_mixture(rng, sigma_range=(0.02, 0.3))
-    kw = dict(bins=bins, slices=32, target=target, weights=(0.5, 0.5, 1.0))
+    kw = dict(renderer="reference", bins=bins, slices=32, target=target, weights=(0.5, 0.5, 1.0))
     e = evaluate(vol, tf, cam, gradient="adjoint", **kw)
     f = evaluate(vol, tf, cam, gradient="fd", **kw)
     assert e.total == pytest.approx(f.total, rel=1e-13)   # same energy by either route
@@ -193,7 +195,7 @@ def test_adjoint_matches_central_differences_for_all_weights(vol, cam, weights):
     tf = random_mixture(rng, sigma_range=(0.01, 0.5))
     target = random_mixture(rng, sigma_range=(0.02, 0.3))
     bounds = (tf.params - 0.02, tf.params - 0.01)          # every parameter violates by 0.01
-    kw = dict(target=target, weights=weights, bounds=bounds, **KW)
+    kw = dict(target=target, weights=weights, bounds=bounds, **REF)
     e = evaluate(vol, tf, cam, gradient="adjoint", **kw)
     f = evaluate(vol, tf, cam, gradient="fd", **kw)
     assert np.isfinite(e.total) and e.total == pytest.approx(f.total, rel=1e-13)
@@ -204,7 +206,7 @@ def test_fd_is_one_sided_at_the_edge_of_the_domain(vol, cam):
     # amplitude 0 and 1 lie on the edge of [0, 1]: with_params would reject a - h or a + h
     tf = vdtf.GaussianMixture([0.3, 0.7], [0.05, 0.1], [0.0, 1.0])
     o = vdtf.GaussianMixture([0.3, 0.7], [0.05, 0.1], [0.5, 0.5])
-    kw = dict(target=o, weights=(1, 0, 0), **KW)      # E_S only: smooth up to the edges
+    kw = dict(target=o, weights=(1, 0, 0), **REF)      # E_S only: smooth up to the edges
     e = evaluate(vol, tf, cam, gradient="adjoint", **kw)
     f = evaluate(vol, tf, cam, gradient="fd", **kw)
     assert rel_err(e.grad, f.grad) < 1e-6
@@ -212,7 +214,7 @@ def test_fd_is_one_sided_at_the_edge_of_the_domain(vol, cam):
 
 def test_adjoint_with_nearest_interpolation_and_a_shifted_importance(vol, cam, tf):
     imp = vdtf.GaussianMixture([0.6], [0.1], [1.0])     # paper Figs. 8c/9c shift I
-    kw = dict(importance=imp, interpolation="nearest", **KW)
+    kw = dict(importance=imp, interpolation="nearest", **REF)
     e = evaluate(vol, tf, cam, gradient="adjoint", **kw)
     f = evaluate(vol, tf, cam, gradient="fd", **kw)
     assert rel_err(e.grad, f.grad) < 1e-5
@@ -224,7 +226,7 @@ def test_adjoint_with_nearest_interpolation_and_a_shifted_importance(vol, cam, t
 
 def test_view_that_misses_the_volume(vol, tf):
     cam = vdtf.Camera.look_at((100, 100, 100), (200, 200, 200), size=SIZE)
-    e = evaluate(vol, tf, cam, **KW)
+    e = evaluate(vol, tf, cam, **REF)
     assert e.histogram.total == 0 and not e.visible
     assert e.terms["V"] == 0.0
     np.testing.assert_array_equal(e.grad_terms["V"], 0.0)
@@ -234,7 +236,7 @@ def test_view_that_misses_the_volume(vol, tf):
 def test_constant_volume(cam, tf):
     # every sample falls into one bin b0: VHn = δ_b0 whatever A, so E_V = -I[b0], ∇E_V = 0
     vol = vdtf.Volume(np.full((24, 24, 24), 3.0, np.float32))
-    e = evaluate(vol, tf, cam, importance=np.linspace(0, 1, 64), **KW)
+    e = evaluate(vol, tf, cam, importance=np.linspace(0, 1, 64), **REF)
     b0 = int(np.flatnonzero(e.histogram.values)[0])
     assert np.count_nonzero(e.histogram.values) == 1
     assert e.terms["V"] == pytest.approx(-np.linspace(0, 1, 64)[b0], abs=1e-15)
@@ -246,7 +248,7 @@ def test_all_amplitudes_zero_or_one(vol, cam, amp):
     tf = vdtf.GaussianMixture([0.3, 0.5, 0.7], [0.05, 0.08, 0.1], [amp] * 3)
     o = vdtf.GaussianMixture([0.3, 0.5, 0.7], [0.05, 0.08, 0.1], [0.5] * 3)
     for gradient in ("adjoint", "fd"):
-        e = evaluate(vol, tf, cam, target=o, gradient=gradient, **KW)
+        e = evaluate(vol, tf, cam, target=o, gradient=gradient, **REF)
         assert np.isfinite(e.total) and np.all(np.isfinite(e.grad))
     if amp == 0.0:
         assert not e.visible and e.terms["V"] == 0.0
@@ -266,7 +268,7 @@ def test_a_renderer_is_any_object_with_the_two_methods(vol, cam, tf):
 
     e = evaluate(vol, tf, cam, renderer=Recording(), **KW)
     assert calls == ["g"]
-    ref = evaluate(vol, tf, cam, **KW)
+    ref = evaluate(vol, tf, cam, **REF)
     assert e.total == ref.total
     np.testing.assert_array_equal(e.grad, ref.grad)
     evaluate(vol, tf, cam, renderer=Recording(), gradient=None, **KW)
@@ -274,7 +276,7 @@ def test_a_renderer_is_any_object_with_the_two_methods(vol, cam, tf):
 
 
 def test_objective_counts_and_projection(vol, cam, tf):
-    obj = Objective(vol, tf, cam, **KW)
+    obj = Objective(vol, tf, cam, **REF)
     obj(tf.params)
     obj(tf.params, gradient=None)
     assert obj.nfev == 2 and obj.passes == 2
@@ -299,30 +301,30 @@ def test_objective_counts_and_projection(vol, cam, tf):
 ])
 def test_bad_weights(vol, cam, tf, weights, match):
     with pytest.raises((ValueError, TypeError), match=match):
-        evaluate(vol, tf, cam, weights=weights, **KW)
+        evaluate(vol, tf, cam, weights=weights, **REF)
 
 
 def test_bad_arguments(vol, cam, tf):
     with pytest.raises(ValueError, match="gradient must be one of"):
-        evaluate(vol, tf, cam, gradient="exact", **KW)
+        evaluate(vol, tf, cam, gradient="exact", **REF)
     with pytest.raises(TypeError, match="tf must be a vdtf TransferFunction"):
-        evaluate(vol, tf.opacity(64), cam, **KW)
+        evaluate(vol, tf.opacity(64), cam, **REF)
     with pytest.raises(ValueError, match=r"target must have shape \(64,\)"):
-        evaluate(vol, tf, cam, target=np.zeros(10), **KW)
+        evaluate(vol, tf, cam, target=np.zeros(10), **REF)
     with pytest.raises(ValueError, match=r"target must hold opacities in \[0, 1\]"):
-        evaluate(vol, tf, cam, target=np.full(64, 2.0), **KW)
+        evaluate(vol, tf, cam, target=np.full(64, 2.0), **REF)
     with pytest.raises(ValueError, match="importance must hold finite"):
-        evaluate(vol, tf, cam, importance=np.full(64, np.inf), **KW)
+        evaluate(vol, tf, cam, importance=np.full(64, np.inf), **REF)
     with pytest.raises(TypeError, match="importance must be a TransferFunction"):
-        evaluate(vol, tf, cam, importance="high", **KW)
-    with pytest.raises(TypeError, match="renderer must be a vdtf.Renderer"):
+        evaluate(vol, tf, cam, importance="high", **REF)
+    with pytest.raises(TypeError, match="renderer must be 'auto', 'gpu', 'reference', a backend"):
         evaluate(vol, tf, cam, renderer=object(), **KW)
     with pytest.raises(ValueError, match=r"lo > hi"):
         evaluate(vol, tf, cam, bounds=(np.ones(9), np.zeros(9)), **KW)
     with pytest.raises(ValueError, match="9 parameters"):
-        evaluate(vol, tf, cam, bounds=[(0, 1)] * 4 + [(0, 1)], **KW)
+        evaluate(vol, tf, cam, bounds=[(0, 1)] * 4 + [(0, 1)], **REF)
     with pytest.raises(ValueError, match="fd_step"):
-        evaluate(vol, tf, cam, gradient="fd", fd_step=0.0, **KW)
+        evaluate(vol, tf, cam, gradient="fd", fd_step=0.0, **REF)
     with pytest.raises(ValueError, match="bins"):
         evaluate(vol, tf, cam, bins=1)
 
@@ -341,6 +343,6 @@ def test_gpu_adjoint_matches_gpu_central_differences(renderer, vol, cam, seed):
     e = evaluate(vol, tf, cam, gradient="adjoint", **kw)
     f = evaluate(vol, tf, cam, gradient="fd", **kw)
     assert rel_err(e.grad, f.grad) < 1e-3
-    ref = evaluate(vol, tf, cam, gradient="adjoint", target=target, **KW)
+    ref = evaluate(vol, tf, cam, gradient="adjoint", target=target, **REF)
     assert e.total == pytest.approx(ref.total, rel=1e-5)
     assert rel_err(e.grad, ref.grad) < 1e-3

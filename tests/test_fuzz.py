@@ -446,18 +446,18 @@ GL_POSITIONAL = ("volume", "tf", "camera")
 
 
 def _max_cached():
-    from vdtf.gl.renderer import _MAX_CACHED
+    from vdtf.gl.resources import MAX_CACHED as _MAX_CACHED
 
     return _MAX_CACHED
 
 
 def _bounded(renderer):
     _MAX_CACHED = _max_cached()
-    assert len(renderer._programs) <= _MAX_CACHED
-    assert len(renderer._tables) <= _MAX_CACHED
-    assert len(renderer._targets) <= _MAX_CACHED
-    assert len(renderer._buffers) <= 8
-    assert len(renderer._poly_vao) <= 2 * _MAX_CACHED
+    assert len(renderer.resources.programs) <= _MAX_CACHED
+    assert len(renderer.resources.tables) <= _MAX_CACHED
+    assert len(renderer.resources.targets) <= _MAX_CACHED
+    assert len(renderer.resources.buffers) <= 8
+    assert len(renderer.resources.vaos) <= 2 * _MAX_CACHED
 
 
 @pytest.mark.parametrize("case", sorted(GL_CASES))
@@ -556,7 +556,7 @@ def test_gl_caches_stay_bounded_over_many_bins_and_sizes(renderer):
             renderer.visibility_histogram(vol, TF, cam, bins=bins, slices=2, method="scatter")
             renderer.visibility_gradient(vol, TF, cam, TF, bins=bins, slices=2)
         _bounded(renderer)
-    assert len(renderer._programs) == len(renderer._tables) == len(renderer._targets) \
+    assert len(renderer.resources.programs) == len(renderer.resources.tables) == len(renderer.resources.targets) \
         == _max_cached()
     assert renderer.ctx.error == "GL_NO_ERROR"
     # and the renderer still gives the right answer afterwards

@@ -19,6 +19,8 @@ from vdtf.optimization import ExploreResult, OptimizeResult
 
 N = 24
 KW = dict(bins=64, slices=N)
+# the energy and the optimizer run on the float64 reference unless a test names the GPU
+REF = dict(KW, renderer="reference")
 BONE = (0.8, 1.0)           # the bone interval in data units (value_range is (0, 1))
 
 
@@ -75,7 +77,7 @@ class Recording:
 
 @pytest.mark.parametrize("method", ["sd", "cg"])
 def test_energy_decreases(vol, cam, tf, method):
-    res = vdtf.optimize(vol, tf, cam, method=method, options={"maxiter": 8}, context=None, **KW)
+    res = vdtf.optimize(vol, tf, cam, method=method, options={"maxiter": 8}, context=None, **REF)
     assert isinstance(res, OptimizeResult) and isinstance(res, scipy.optimize.OptimizeResult)
     energies = [h["energy"] for h in res.history]
     assert len(res.history) == res.nit + 1 and res.history[0]["iteration"] == 0
@@ -85,7 +87,7 @@ def test_energy_decreases(vol, cam, tf, method):
     # the result is self-consistent and matches a fresh evaluation
     np.testing.assert_array_equal(res.x, res.tf.params)
     e = evaluate(vol, res.tf, cam, target=tf, bounds=vdtf.energy.start_bounds(tf), context=None,
-                 **KW)
+                 **REF)
     assert res.fun == pytest.approx(e.total, rel=1e-12)
     assert res.terms == pytest.approx(e.terms, rel=1e-12)
     np.testing.assert_allclose(res.histogram.values, e.histogram.values, rtol=1e-12)
@@ -99,7 +101,7 @@ def test_cg_needs_no_more_iterations_than_sd(vol, cam, tf):
     # paper Fig. 6: conjugate gradients reach a good solution in fewer iterations than steepest
     # descent; here on a stiff problem (E_C with β3 = 300, context bounds)
     kw = dict(weights=(0.5, 0.5, 300.0), bounds=context_bounds(tf), options={"maxiter": 40},
-              **KW)
+              **REF)
     sd = vdtf.optimize(vol, tf, cam, method="sd", **kw)
     cg = vdtf.optimize(vol, tf, cam, method="cg", **kw)
     best = min(sd.fun, cg.fun)
@@ -110,8 +112,8 @@ def test_cg_needs_no_more_iterations_than_sd(vol, cam, tf):
 
 
 def test_gradient_fd_also_descends(vol, cam, tf):
-    res = vdtf.optimize(vol, tf, cam, gradient="fd", options={"maxiter": 3}, **KW)
-    adj = vdtf.optimize(vol, tf, cam, gradient="adjoint", options={"maxiter": 3}, **KW)
+    res = vdtf.optimize(vol, tf, cam, gradient="fd", options={"maxiter": 3}, **REF)
+    adj = vdtf.optimize(vol, tf, cam, gradient="adjoint", options={"maxiter": 3}, **REF)
     assert res.fun < res.history[0]["energy"]
     assert res.gradient == "fd"
     # every gradient costs 2P = 18 more histograms
@@ -122,11 +124,11 @@ def test_gradient_fd_also_descends(vol, cam, tf):
 
 def test_maxiter_is_respected(vol, cam, tf):
     for method in ("sd", "cg", "L-BFGS-B"):
-        res = vdtf.optimize(vol, tf, cam, method=method, options={"maxiter": 3}, **KW)
+        res = vdtf.optimize(vol, tf, cam, method=method, options={"maxiter": 3}, **REF)
         assert res.nit <= 3
-    res = vdtf.optimize(vol, tf, cam, method="cg", options={"maxiter": 2}, **KW)
+    res = vdtf.optimize(vol, tf, cam, method="cg", options={"maxiter": 2}, **REF)
     assert res.nit == 2 and res.status == 1 and "maxiter" in res.message and not res.success
-    res = vdtf.optimize(vol, tf, cam, method="cg", options={"maxiter": 0}, **KW)
+    res = vdtf.optimize(vol, tf, cam, method="cg", options={"maxiter": 0}, **REF)
     assert res.nit == 0 and res.nfev == 1
     np.testing.assert_array_equal(res.x, tf.params)
 
@@ -141,7 +143,7 @@ def test_callback_and_stop_iteration(vol, cam, tf):
 
     for method in ("cg", "sd", "L-BFGS-B"):
         seen.clear()
-        res = vdtf.optimize(vol, tf, cam, method=method, callback=cb, **KW)
+        res = vdtf.optimize(vol, tf, cam, method=method, callback=cb, **REF)
         assert res.status == 99 and not res.success
         assert "StopIteration" in res.message
         assert len(seen) == 3 and res.nit == 3
@@ -153,30 +155,30 @@ def test_callback_and_stop_iteration(vol, cam, tf):
 
 def test_unknown_options_warn(vol, cam, tf):
     with pytest.warns(OptimizeWarning, match="bogus"):
-        vdtf.optimize(vol, tf, cam, options={"maxiter": 1, "bogus": 3}, **KW)
+        vdtf.optimize(vol, tf, cam, options={"maxiter": 1, "bogus": 3}, **REF)
     # for scipy methods the keys go to scipy, which warns too
     with pytest.warns(OptimizeWarning, match="bogus"):
-        vdtf.optimize(vol, tf, cam, method="L-BFGS-B", options={"maxiter": 1, "bogus": 3}, **KW)
+        vdtf.optimize(vol, tf, cam, method="L-BFGS-B", options={"maxiter": 1, "bogus": 3}, **REF)
     # our own line-search options do not apply to scipy methods
     with pytest.warns(OptimizeWarning, match="step"):
         vdtf.optimize(vol, tf, cam, method="L-BFGS-B", options={"maxiter": 1, "step": 0.1},
-                      **KW)
+                      **REF)
 
 
 def test_lbfgsb_passthrough_uses_hard_bounds(vol, cam, tf):
     lo, hi = context_bounds(tf)
     res = vdtf.optimize(vol, tf, cam, method="L-BFGS-B", weights=(0.2, 0.8, 1.0),
-                        bounds=(lo, hi), options={"maxiter": 15}, **KW)
+                        bounds=(lo, hi), options={"maxiter": 15}, **REF)
     assert isinstance(res, OptimizeResult) and res.method == "L-BFGS-B"
     assert np.all(res.x >= lo) and np.all(res.x <= hi)
     assert res.terms["C"] == 0.0                      # hard bounds: never violated
     assert res.fun < res.history[0]["energy"]
     assert res.history[-1]["energy"] == pytest.approx(res.fun, rel=1e-12)
     # scipy's own CG through the prefix, and a gradient-free method
-    res = vdtf.optimize(vol, tf, cam, method="scipy:CG", options={"maxiter": 2}, **KW)
+    res = vdtf.optimize(vol, tf, cam, method="scipy:CG", options={"maxiter": 2}, **REF)
     assert res.method == "scipy:CG" and res.nit <= 2
     res = vdtf.optimize(vol, tf, cam, method="Nelder-Mead", gradient=None,
-                        options={"maxiter": 5}, **KW)
+                        options={"maxiter": 5}, **REF)
     assert res.njev == 0 and res.fun <= res.history[0]["energy"]
 
 
@@ -196,7 +198,7 @@ def test_projection_keeps_the_parameters_in_their_domain(vol, cam, tf):
 
 
 def test_progress_bar(vol, cam, tf, capsys):
-    res = vdtf.optimize(vol, tf, cam, options={"maxiter": 2, "disp": True}, **KW)
+    res = vdtf.optimize(vol, tf, cam, options={"maxiter": 2, "disp": True}, **REF)
     assert res.nit <= 2
 
 
@@ -214,7 +216,7 @@ def test_progress_bar(vol, cam, tf, capsys):
 ])
 def test_bad_arguments(vol, cam, tf, kwargs, exc, match):
     with pytest.raises(exc, match=match):
-        vdtf.optimize(vol, tf, cam, **{**KW, **kwargs})
+        vdtf.optimize(vol, tf, cam, **{**REF, **kwargs})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -226,7 +228,7 @@ def test_bad_arguments(vol, cam, tf, kwargs, exc, match):
 def test_stiff_weights(vol, cam, tf, weights):
     target = vdtf.GaussianMixture([0.32, 0.6, 0.92], [0.06, 0.05, 0.1], [0.3, 0.3, 0.7])
     res = vdtf.optimize(vol, tf, cam, weights=weights, target=target, options={"maxiter": 10},
-                        **KW)
+                        **REF)
     assert np.isfinite(res.fun) and np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.jac))
     assert res.fun <= res.history[0]["energy"]
     assert res.message
@@ -236,9 +238,9 @@ def test_weight_scale_does_not_matter(vol, cam, tf):
     # E scales with the weights; the tolerances scale with max(β1, β2): same path
     target = vdtf.GaussianMixture([0.32, 0.6, 0.92], [0.06, 0.05, 0.1], [0.3, 0.3, 0.7])
     a = vdtf.optimize(vol, tf, cam, weights=(0.5, 0.5, 1.0), target=target,
-                      options={"maxiter": 6}, **KW)
+                      options={"maxiter": 6}, **REF)
     b = vdtf.optimize(vol, tf, cam, weights=(0.5e-6, 0.5e-6, 1e-6), target=target,
-                      options={"maxiter": 6}, **KW)
+                      options={"maxiter": 6}, **REF)
     assert b.nit == a.nit
     np.testing.assert_allclose(b.x, a.x, rtol=1e-6, atol=1e-9)
 
@@ -246,19 +248,19 @@ def test_weight_scale_does_not_matter(vol, cam, tf):
 def test_start_with_every_amplitude_zero(vol, cam):
     tf0 = vdtf.GaussianMixture([0.3, 0.6, 0.95], [0.05, 0.05, 0.08], [0.0, 0.0, 0.0])
     # O = tf0 = 0: nothing visible, nothing to gain: stops at once and says why
-    res = vdtf.optimize(vol, tf0, cam, **KW)
+    res = vdtf.optimize(vol, tf0, cam, **REF)
     assert res.status == 4 and not res.success and res.nit == 0
     assert "nothing is visible" in res.message
     # with a target, E_S pulls the amplitudes up and the search goes on
     target = vdtf.GaussianMixture([0.3, 0.6, 0.95], [0.05, 0.05, 0.08], [0.2, 0.3, 0.9])
-    res = vdtf.optimize(vol, tf0, cam, target=target, options={"maxiter": 10}, **KW)
+    res = vdtf.optimize(vol, tf0, cam, target=target, options={"maxiter": 10}, **REF)
     assert np.isfinite(res.fun) and res.fun < res.history[0]["energy"]
     assert res.histogram.total > 0
 
 
 def test_start_with_every_amplitude_one(vol, cam):
     tf0 = vdtf.GaussianMixture([0.3, 0.6, 0.95], [0.05, 0.05, 0.08], [1.0, 1.0, 1.0])
-    res = vdtf.optimize(vol, tf0, cam, options={"maxiter": 10}, **KW)
+    res = vdtf.optimize(vol, tf0, cam, options={"maxiter": 10}, **REF)
     assert np.isfinite(res.fun) and np.all(np.isfinite(res.jac))
     assert res.fun < res.history[0]["energy"]
     assert np.all(res.x[2::3] <= 1.0)
@@ -269,20 +271,20 @@ def test_parameters_outside_their_bounds_are_pulled_back(vol, cam):
     tf0 = vdtf.GaussianMixture([0.3, 0.6, 1.3], [0.05, 2.0, 0.08], [0.2, 0.3, 0.9])
     # (the paper's soft E_C: hard_bounds=False, the bounds of tf.default_bounds())
     res = vdtf.optimize(vol, tf0, cam, options={"maxiter": 20}, bounds=tf0.default_bounds(),
-                        hard_bounds=False, **KW)
+                        hard_bounds=False, **REF)
     c0 = res.history[0]["terms"]["C"]
     assert c0 == pytest.approx(1.0 + 0.3 ** 2)
     assert res.terms["C"] < 0.01 * c0
     assert res.x[4] < 1.05 and res.x[6] < 1.05
     # hard bounds (the default): the start is projected into them, and E_C's bound part is 0
     res = vdtf.optimize(vol, tf0, cam, options={"maxiter": 3}, bounds=tf0.default_bounds(),
-                        context=None, **KW)
+                        context=None, **REF)
     assert res.history[0]["terms"]["C"] == 0.0 and res.x[4] <= 1.0 and res.x[6] <= 1.0
 
 
 def test_constant_volume(cam, tf):
     vol = vdtf.Volume(np.full((N, N, N), 7.0, np.float32))
-    res = vdtf.optimize(vol, tf, cam, options={"maxiter": 5}, **KW)
+    res = vdtf.optimize(vol, tf, cam, options={"maxiter": 5}, **REF)
     assert np.isfinite(res.fun) and res.success
     # nothing but one bin is ever visible: E_V is constant, E_S = 0 at the start
     assert res.nit == 0 and "gtol" in res.message
@@ -291,7 +293,7 @@ def test_constant_volume(cam, tf):
 def test_view_that_misses_the_volume(vol, tf):
     cam = vdtf.Camera.look_at((100, 100, 100), (200, 200, 200), size=(N, N))
     for method in ("cg", "L-BFGS-B"):
-        res = vdtf.optimize(vol, tf, cam, method=method, **KW)
+        res = vdtf.optimize(vol, tf, cam, method=method, **REF)
         assert res.status == 4 and not res.success
         assert "sees none of the volume" in res.message
         assert res.terms["V"] == 0.0 and np.all(res.jac == 0)
@@ -306,7 +308,7 @@ def first_local_minimum(vol, tf, cam, i, values):
     """Brute force: the energy on a grid along parameter i, and its first local minimum."""
     from vdtf.energy import Objective
 
-    obj = Objective(vol, tf, cam, **KW)
+    obj = Objective(vol, tf, cam, **REF)
     energies = []
     for v in values:
         th = tf.params
@@ -323,7 +325,7 @@ def first_local_minimum(vol, tf, cam, i, values):
                                                         ("mean[1]", +1, 0.9)])
 def test_explore_finds_the_first_minimum_along_the_line(vol, cam, tf, parameter, direction,
                                                         stop):
-    r = vdtf.explore(vol, tf, cam, parameter=parameter, direction=direction, **KW)
+    r = vdtf.explore(vol, tf, cam, parameter=parameter, direction=direction, **REF)
     assert isinstance(r, ExploreResult)
     i = tf.param_names.index(parameter)
     assert r.parameter == i and r.name == parameter
@@ -336,7 +338,7 @@ def test_explore_finds_the_first_minimum_along_the_line(vol, cam, tf, parameter,
     # bookkeeping: the energies along the way, the growing steps, the other parameters fixed
     assert len(r.parameter_values) == len(r.energies) == r.nfev
     assert r.parameter_values[0] == r.start and r.energies[0] == pytest.approx(
-        evaluate(vol, tf, cam, gradient=None, **KW).total, rel=1e-13)
+        evaluate(vol, tf, cam, gradient=None, **REF).total, rel=1e-13)
     assert all(s * direction > 0 for s in r.steps)
     steps = np.abs(r.steps[:-1])
     np.testing.assert_allclose(steps[1:] / steps[:-1], 2.0)
@@ -347,23 +349,23 @@ def test_explore_finds_the_first_minimum_along_the_line(vol, cam, tf, parameter,
 
 def test_explore_when_the_start_is_the_minimum(vol, cam, tf):
     # E_S = 0 at the start and moving σ of the bone up only loses (checked by the scan)
-    r = vdtf.explore(vol, tf, cam, parameter=7, direction=+1, weights=(1, 0, 0), **KW)
+    r = vdtf.explore(vol, tf, cam, parameter=7, direction=+1, weights=(1, 0, 0), **REF)
     assert r.value == r.start and r.fun == r.energies[0]
     assert "local minimum" in r.message
 
 
 def test_explore_at_the_edge_and_bad_input(vol, cam):
     tf = vdtf.GaussianMixture([0.3, 0.6, 0.95], [0.05, 0.05, 0.08], [0.2, 0.3, 1.0])
-    r = vdtf.explore(vol, tf, cam, parameter="amplitude[2]", direction=+1, **KW)
+    r = vdtf.explore(vol, tf, cam, parameter="amplitude[2]", direction=+1, **REF)
     assert r.value == 1.0 and "edge" in r.message and r.nfev == 1
     with pytest.raises(ValueError, match="not one of"):
-        vdtf.explore(vol, tf, cam, parameter="width[0]", **KW)
+        vdtf.explore(vol, tf, cam, parameter="width[0]", **REF)
     with pytest.raises(ValueError, match="out of range"):
-        vdtf.explore(vol, tf, cam, parameter=9, **KW)
+        vdtf.explore(vol, tf, cam, parameter=9, **REF)
     with pytest.raises(ValueError, match="direction"):
-        vdtf.explore(vol, tf, cam, parameter=0, direction=0, **KW)
+        vdtf.explore(vol, tf, cam, parameter=0, direction=0, **REF)
     with pytest.raises(ValueError, match="step"):
-        vdtf.explore(vol, tf, cam, parameter=0, step=-1.0, **KW)
+        vdtf.explore(vol, tf, cam, parameter=0, step=-1.0, **REF)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -419,7 +421,7 @@ def test_fig7_on_the_foot(shared_data):
 def test_gpu_optimize_follows_the_reference(renderer, vol, cam, tf):
     kw = dict(weights=(0.5, 0.5, 1.0), options={"maxiter": 3}, **KW)
     gpu = vdtf.optimize(vol, tf, cam, renderer=renderer, **kw)
-    ref = vdtf.optimize(vol, tf, cam, **kw)
+    ref = vdtf.optimize(vol, tf, cam, renderer="reference", **kw)
     assert gpu.fun < gpu.history[0]["energy"]
     assert gpu.fun == pytest.approx(ref.fun, rel=1e-3)
     np.testing.assert_allclose(gpu.x, ref.x, atol=1e-3)

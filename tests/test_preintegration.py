@@ -149,10 +149,11 @@ def test_energy_and_reference_renderer_pass_it_through():
     tf = vdtf.GaussianMixture([0.3, 0.7], [0.1, 0.1], [0.4, 0.5])
     cam = vdtf.Camera.orbit(20, 10, size=(8, 8))
     kw = dict(bins=32, slices=8)
-    e = vdtf.energy.evaluate(vol, tf, cam, integration="preintegrated", **kw)
-    fd = vdtf.energy.evaluate(vol, tf, cam, integration="preintegrated", gradient="fd", **kw)
+    ref = dict(kw, renderer="reference")
+    e = vdtf.energy.evaluate(vol, tf, cam, integration="preintegrated", **ref)
+    fd = vdtf.energy.evaluate(vol, tf, cam, integration="preintegrated", gradient="fd", **ref)
     np.testing.assert_allclose(e.grad, fd.grad, rtol=1e-4, atol=1e-7)
-    sampled = vdtf.energy.evaluate(vol, tf, cam, **kw)
+    sampled = vdtf.energy.evaluate(vol, tf, cam, **ref)
     assert e.total != sampled.total
     with vdtf.ReferenceRenderer() as rr:
         a = rr.visibility_histogram(vol, tf, cam, integration="preintegrated", **kw).values

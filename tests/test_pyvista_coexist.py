@@ -58,7 +58,7 @@ def test_interleaved_pyvista_plotters_lose_nothing(gl_context):
             return vh.values, img
 
         vh0, img0 = vdtf_calls()
-        ctx, tex = r.ctx, r._volume_tex
+        ctx, tex = r.ctx, r.textures.data
         uploads = r.stats["uploads"]
         for _ in range(5):  # warm up VTK's and vdtf's caches
             _plotter_cycle(grid)
@@ -72,7 +72,7 @@ def test_interleaved_pyvista_plotters_lose_nothing(gl_context):
             # program on the same texture
             assert np.array_equal(vh, vh0) and np.array_equal(img, img0)
         gc.collect()
-        assert r.ctx is ctx and r._volume_tex is tex           # the same context and texture
+        assert r.ctx is ctx and r.textures.data is tex           # the same context and texture
         assert r.stats == {"uploads": uploads, "contexts": 1, "contexts_lost": 0}
         assert all(a - b <= 2 for a, b in zip(next_gl_names(ctx), names))
         assert resident_bytes() - rss < 12 * 2**20  # one leaked volume per cycle would be 20 MiB
@@ -117,12 +117,12 @@ def test_a_lost_context_recovers_with_one_warning(gl_context, monkeypatch):
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             for i in range(3):
-                dead.append((weakref.ref(r.ctx), weakref.ref(r._textures)))
+                dead.append((weakref.ref(r.ctx), weakref.ref(r.textures)))
                 _plotter_cycle(grid)
                 vh = r.visibility_histogram(vol, TF, cam, bins=16, slices=16, method="compute")
                 img = r.render(vol, TF, cam, bins=16, slices=16, shading=True)
                 assert np.array_equal(vh.values, first.values) and np.array_equal(img, img0)
-                assert r._volume_tex.ctx is r.ctx and r._gradient_tex.ctx is r.ctx
+                assert r.textures.data.ctx is r.ctx and r.textures.gradient.ctx is r.ctx
         lost = [w for w in caught if "context was lost" in str(w.message)]
         assert len(lost) == 1 and len(caught) == 1
         assert r.stats["contexts_lost"] == 3 and r.stats["contexts"] == 4
@@ -145,7 +145,7 @@ def test_over_budget_raises_before_anything_is_uploaded(gl_context):
         for part in ("24x24x24", "55,296 bytes", "50,000 bytes", "memory_budget",
                      "on_large='downsample'"):
             assert part in msg, (part, msg)
-        assert r._textures is None and r.stats["uploads"] == 0
+        assert r.textures is None and r.stats["uploads"] == 0
         # exactly at the budget it goes up whole
         r.memory_budget = need
         vh = r.visibility_histogram(vol, TF, cam, bins=16, slices=8, method="compute")
@@ -161,7 +161,7 @@ def test_over_budget_downsamples_and_says_so(gl_context):
         with pytest.warns(DownsampledWarning, match=r"f = 3: 9x7x10"):
             vh = r.visibility_histogram(vol, TF, cam, bins=16, slices=16, method="compute")
         assert vh.info["downsampled"] == (9, 7, 10)
-        assert r._volume_tex.size == (9, 7, 10) and r.stats["uploads"] == 1
+        assert r.textures.data.size == (9, 7, 10) and r.stats["uploads"] == 1
         img = r.render(vol, TF, cam, bins=16, slices=16)      # no second warning, no upload
         assert r.stats["uploads"] == 1
         # what was drawn is exactly the downsampled volume, seen by the original's camera with
@@ -216,7 +216,7 @@ def test_shading_beyond_the_budget_names_it(gl_context):
         r.invalidate()
         assert np.array_equal(r.render(vol, TF, cam, bins=16, slices=8, filtering="texture"),
                               exact)
-        assert r._filtered_tex is None
+        assert r.textures.filtered is None
 
 
 def test_budget_keywords_are_checked(gl_context):

@@ -169,7 +169,7 @@ def test_energy_takes_it():
     vol = vdtf.Volume(bilinear_volume().data.astype(np.float32))
     cam = vdtf.Camera.orbit(30, 20, size=(16, 16))
     tf = vdtf.GaussianMixture([0.3, 0.7], [0.1, 0.1], [0.4, 0.5])
-    kw = dict(bins=32, slices=4, integration="quadratic")
+    kw = dict(bins=32, slices=4, integration="quadratic", renderer="reference")
     e = vdtf.energy.evaluate(vol, tf, cam, **kw)
     fd = vdtf.energy.evaluate(vol, tf, cam, gradient="fd", **kw)
     np.testing.assert_allclose(e.grad, fd.grad, rtol=1e-4, atol=1e-7)

@@ -166,12 +166,12 @@ def test_volume_uploaded_once(renderer):
     vol = vdtf.datasets.shells(16)
     cam = vdtf.Camera.orbit(size=(8, 8))
     renderer.visibility_histogram(vol, TF, cam, bins=16, slices=8)
-    tex = renderer._volume_tex
+    tex = renderer.textures.data
     renderer.visibility_histogram(vol, TF.with_params(TF.params * 0.9), cam, bins=16, slices=8)
-    assert renderer._volume_tex is tex
+    assert renderer.textures.data is tex
     other = vdtf.datasets.shells(16)
     renderer.visibility_histogram(other, TF, cam, bins=16, slices=8)
-    assert renderer._volume_tex is not tex
+    assert renderer.textures.data is not tex
 
 
 def test_texture_dtype_follows_data(gl_context):
@@ -184,7 +184,7 @@ def test_texture_dtype_follows_data(gl_context):
             for dtype, nbytes in [(np.uint8, 1), (np.uint16, 2), (np.int16, 2), (np.float32, 4)]:
                 vol = vdtf.Volume(np.arange(64, dtype=dtype).reshape(4, 4, 4))
                 r.visibility_histogram(vol, TF, cam, bins=8, slices=4)
-                tex = r._volume_tex
+                tex = r.textures.data
                 if layout == "pair" and dtype != np.float32:
                     assert tex.dtype == f"u{2 * nbytes}" and tex.components == 1
                     assert (tex.width, tex.height, tex.layers) == (4, 4, 4)
@@ -218,14 +218,14 @@ def test_thousand_calls_leave_nothing_behind(renderer):
         run(i)
     gc.collect()
     names, rss = next_gl_names(ctx), resident_bytes()
-    caches = (len(renderer._programs), len(renderer._buffers), len(renderer._tables))
+    caches = (len(renderer.resources.programs), len(renderer.resources.buffers), len(renderer.resources.tables))
     for i in range(1000):
         run(i)
     gc.collect()
     # a leak of one object per call would move the next names by >= 1000 (50 for the rarer
     # passes); a cache filling one more slot moves them by one
     assert all(after - before <= 2 for after, before in zip(next_gl_names(ctx), names))
-    assert (len(renderer._programs), len(renderer._buffers), len(renderer._tables)) == caches
+    assert (len(renderer.resources.programs), len(renderer.resources.buffers), len(renderer.resources.tables)) == caches
     assert resident_bytes() - rss < 32 * 2**20
 
 
@@ -279,9 +279,9 @@ def test_no_gradient_texture_without_shading(gl_context):
     with vdtf.Renderer(context=gl_context) as r:
         vol = vdtf.datasets.shells(16)
         r.render(vol, TF, vdtf.Camera.orbit(size=(8, 8)), slices=8)
-        assert r._gradient_tex is None
+        assert r.textures.gradient is None
         r.render(vol, TF, vdtf.Camera.orbit(size=(8, 8)), slices=8, shading=True)
-        assert r._gradient_tex is not None
+        assert r.textures.gradient is not None
 
 
 def test_auto_runs_the_fastest_measured_method(renderer):
@@ -338,7 +338,7 @@ def test_texture_filtering_after_a_lost_context_draws_from_the_live_one(gl_conte
     monkeypatch.setenv("VDTF_GL_BACKEND", "device")
     with vdtf.Renderer() as r:
         before = r.render(vol, tf, cam, **kw)
-        dead = r._filtered_tex
+        dead = r.textures.filtered
         assert dead is not None and dead.ctx is r.ctx
         pl = pv.Plotter(off_screen=True, window_size=(32, 32))
         pl.add_mesh(pv.Sphere())
@@ -350,9 +350,9 @@ def test_texture_filtering_after_a_lost_context_draws_from_the_live_one(gl_conte
             warnings.simplefilter("always")
             after = r.render(vol, tf, cam, **kw)
         assert any("context was lost" in str(w.message) for w in caught)
-        for tex in (r._volume_tex, r._gradient_tex, r._filtered_tex):
+        for tex in (r.textures.data, r.textures.gradient, r.textures.filtered):
             assert tex is not None and tex.ctx is r.ctx  # all made on the live context
-        assert r._filtered_tex is not dead
+        assert r.textures.filtered is not dead
         np.testing.assert_array_equal(after, before)
 
 
@@ -384,7 +384,7 @@ def test_texture_filtering_is_close_to_the_exact_image(renderer, dtype):
     exact = renderer.render(vol, tf, cam, slices=48, bins=64, colormap="viridis")
     fast = renderer.render(vol, tf, cam, slices=48, bins=64, filtering="texture",
                            colormap="viridis")
-    assert renderer._filtered_tex is not None
+    assert renderer.textures.filtered is not None
     assert np.abs(fast - exact).max() < 0.02
     assert np.abs(fast[..., 3] - exact[..., 3]).mean() < 2e-3
     np.testing.assert_allclose(renderer.render(vol, tf, cam, slices=48, bins=64,
@@ -410,7 +410,7 @@ def test_texture_filtering_in_z_pairs_takes_the_shaders_z_weight(renderer, dtype
     kw = dict(slices=48, bins=64, colormap="viridis", method=method)
     exact = renderer.render(vol, tf, cam, **kw)
     fast = renderer.render(vol, tf, cam, filtering="texture", **kw)
-    assert renderer._textures.filter_pairs
+    assert renderer.textures.filter_pairs
     assert exact[..., 3].max() > 0.3
     np.testing.assert_allclose(fast, exact, rtol=0, atol=1e-5)
 
@@ -431,12 +431,12 @@ def test_texture_filtering_takes_a_3d_copy_where_the_pairs_do_not_fit(gl_context
         with vdtf.Renderer(context=gl_context, memory_budget=budget, data_layout="voxel") as r:
             exact = r.render(vol, tf, cam, **kw)
             fast = r.render(vol, tf, cam, filtering="texture", **kw)
-            assert r._textures.nbytes == nbytes
+            assert r.textures.nbytes == nbytes
             if pairs is None:
-                assert r._textures.filtered is None
+                assert r.textures.filtered is None
                 np.testing.assert_array_equal(fast, exact)
             else:
-                assert r._textures.filter_pairs == pairs
+                assert r.textures.filter_pairs == pairs
                 assert np.abs(fast - exact).max() < 0.02
     # deeper than the driver's array layers: the 3-D copy too
     tex = VolumeTextures(gl_context, vol, 2048, max_layers=23, layout="voxel")

@@ -244,7 +244,7 @@ def test_extreme_gaussians_energy_gradient_is_finite(renderer):
     for name in ("sigma-1e-4", "300-components"):
         tf = EXTREME[name]
         kw = dict(weights=(0.5, 0.5, 1.0), gradient="adjoint", bins=256, slices=16)
-        e_ref = vdtf.energy.evaluate(vol, tf, cam, **kw)
+        e_ref = vdtf.energy.evaluate(vol, tf, cam, renderer="reference", **kw)
         e_gpu = vdtf.energy.evaluate(vol, tf, cam, renderer=renderer, **kw)
         assert np.isfinite(e_ref.total) and np.all(np.isfinite(e_ref.grad))
         assert np.all(np.isfinite(e_gpu.grad))
@@ -522,9 +522,9 @@ def test_512_cubed_uint8(renderer):
     tf = vdtf.GaussianMixture([0.3, 0.7], [0.1, 0.1], [0.05, 0.1])
     cam = vdtf.Camera.orbit(30, 20, size=(48, 48))
     expected = agree(renderer, vol, tf, cam, bins=64, slices=128, methods=("compute",))
-    paired = renderer._textures.budget >= 4 * data.nbytes       # pairs within half of it
-    assert renderer._textures.texels == ("pair" if paired else "gather")
-    assert renderer._volume_tex.dtype == ("u2" if paired else "u1")
+    paired = renderer.textures.budget >= 4 * data.nbytes       # pairs within half of it
+    assert renderer.textures.texels == ("pair" if paired else "gather")
+    assert renderer.textures.data.dtype == ("u2" if paired else "u1")
     assert expected.total > 100
 
 
@@ -612,7 +612,7 @@ def test_optimizer_from_saturated_opacities_on_the_gpu(renderer):
     assert np.count_nonzero(tf0.opacity(64) == 1.0) > 5
     kw = dict(target=vdtf.GaussianMixture([0.3, 0.7], [0.1, 0.1], [0.5, 0.5]),
               weights=(0.5, 0.5, 1.0), bins=64, slices=16)
-    e_ref = vdtf.energy.evaluate(vol, tf0, cam, gradient="adjoint", **kw)
+    e_ref = vdtf.energy.evaluate(vol, tf0, cam, renderer="reference", gradient="adjoint", **kw)
     e_gpu = vdtf.energy.evaluate(vol, tf0, cam, renderer=renderer, gradient="adjoint", **kw)
     assert np.all(np.isfinite(e_gpu.grad))
     assert np.abs(e_gpu.grad - e_ref.grad).max() <= 1e-3 * np.abs(e_ref.grad).max()

@@ -45,9 +45,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .sampling import INTEGRATIONS, bin_table
-from .validation import (check_bins, check_choice, check_instance, check_interpolation,
-                         check_real, check_slices, describe)
+from .sampling import bin_table
+from .validation import check_bins, check_choice, check_instance, check_real, describe
 from .shares import (BIN_TARGET_FLOOR, SHARE_FLOOR, check_visibility_target, component_shares,
                      kl_divergence, responsibilities, shares_vjp)
 from .transfer import GaussianMixture, TransferFunction
@@ -198,19 +197,6 @@ def _bins_2d(tf, bins):
     if isinstance(bins, (tuple, list, np.ndarray)):
         return check_bins_2d(bins)
     return None
-
-
-def _backend(renderer):
-    if renderer is None:
-        from .reference import ReferenceRenderer
-
-        return ReferenceRenderer()
-    for meth in ("visibility_histogram", "visibility_gradient"):
-        if not callable(getattr(renderer, meth, None)):
-            raise TypeError(f"renderer must be a vdtf.Renderer, a vdtf.ReferenceRenderer or None "
-                            f"(the reference): a backend with a {meth}() method; got "
-                            f"{describe(renderer)}")
-    return renderer
 
 
 def fd_scales(tf):
@@ -525,22 +511,29 @@ class Objective:
         Number of backend calls (histograms and value+gradient sweeps).
     """
 
-    def __init__(self, volume, tf, camera, *, renderer=None, target=None, importance=None,
-                 weights=(0.5, 0.5, 1.0), bounds=None, bins=256, slices=256,
-                 interpolation="linear", opacity_unit=None, fd_step=None,
+    def __init__(self, volume, tf, camera, *, renderer="auto", sampling=None, target=None,
+                 importance=None, weights=(0.5, 0.5, 1.0), bounds=None, fd_step=None,
                  visibility_target=None, fit="all", context="auto", view_weights=None,
-                 integration="sampled"):
+                 **options):
+        from .backend import as_backend
+        from .sampling import Sampling
+
         self.tf = check_tf(tf)
         self.volume = volume
         self.cameras, self.view_weights, self.several = check_cameras(camera, view_weights)
         self.camera = camera
-        self.renderer = renderer
-        self.backend = _backend(renderer)
+        self.backend, self._owned = as_backend(
+            renderer, required=("visibility_histogram", "visibility_gradient"))
+        unknown = [k for k in options if k not in Sampling.fields()]
+        if unknown:
+            raise TypeError(f"unexpected keyword argument {unknown[0]!r} (the energy takes "
+                            f"sampling= and the fields of vdtf.Sampling: "
+                            f"{', '.join(Sampling.fields())})")
+        self.sampling = Sampling.merge(sampling, **options)
+        bins = self.sampling.bins_for(tf)
         self.bins_2d = _bins_2d(tf, bins)
         self.bins = check_bins(bins) if self.bins_2d is None else int(np.prod(self.bins_2d))
-        self.slices = check_slices(slices)
-        self.interpolation = check_interpolation(interpolation)
-        self.opacity_unit = opacity_unit
+        self.sampling = self.sampling.replace(bins=self.bins_2d or self.bins)
         self.weights = check_weights(weights)
         self.target = _table(target, self.bins_2d or self.bins, "target", tf)
         if target is not None and (self.target.min() < 0.0 or self.target.max() > 1.0):
@@ -571,23 +564,67 @@ class Objective:
         self.nfev = 0
         self.passes = 0
         self.time = 0.0
-        self._kw = dict(bins=self.bins_2d or self.bins, slices=self.slices,
-                        interpolation=self.interpolation, opacity_unit=self.opacity_unit)
-        self.integration = check_choice(integration, "integration", INTEGRATIONS)
-        if self.integration != "sampled":  # the default is not sent: any backend takes it
-            if self.bins_2d is not None:
-                raise ValueError(f"integration={self.integration!r} is not available for 2D "
-                                 f"bins (bins={self.bins_2d}); use integration='sampled'")
-            self._kw["integration"] = self.integration
-        # the backend's calls: over the flat 2D bins b·Ng + c for bins=(Nv, Ng)
-        suffix = "" if self.bins_2d is None else "_2d"
-        for name in ("visibility_histogram", "visibility_gradient"):
-            fn = getattr(self.backend, name + suffix, None)
-            if not callable(fn):
-                raise TypeError(f"renderer must have a {name + suffix}() method for "
-                                f"bins={self.bins_2d} (a 2D histogram), got "
-                                f"{describe(self.backend)}")
-            setattr(self, "_" + name, fn)
+        self._plans = None              # one fixed Sampling per view, chosen at the start
+        self.plan_reports = None
+
+    @property
+    def renderer(self):
+        """The backend (the name of the second round; :attr:`backend` is the one to use)."""
+        return self.backend
+
+    @property
+    def integration(self):
+        """The integration of the first view's plan."""
+        return self.plans()[0].integration
+
+    @property
+    def slices(self):
+        """The slices of the first view's plan."""
+        return self.plans()[0].slices
+
+    def plans(self):
+        """The fixed :class:`~vdtf.Sampling` of each view, chosen once (under
+        ``slices="auto"`` by the backend's estimate for the start's transfer function, so the
+        energy is one function throughout)."""
+        if self._plans is None:
+            s = self.sampling
+            if not s.auto:
+                self._plans = [s.resolved() for _ in self.cameras]
+                self.plan_reports = [None for _ in self.cameras]
+            else:
+                plans, reports = [], []
+                for cam in self.cameras:
+                    hist = self._call(self.backend.visibility_histogram, self.tf, cam,
+                                      sampling=s)
+                    info = getattr(hist, "info", {}) or {}
+                    if isinstance(info.get("slices"), int):
+                        plan = s.replace(slices=info["slices"],
+                                         integration=info.get("integration") or "sampled",
+                                         substeps=info.get("substeps") or 1)
+                    else:
+                        plan = s.resolved()
+                    plans.append(plan)
+                    reports.append(info.get("auto"))
+                self._plans, self.plan_reports = plans, reports
+        return self._plans
+
+    def error_estimate(self):
+        """The largest error estimate of the views' plans (``None`` for fixed plans)."""
+        self.plans()
+        vals = [r["error_estimate"] for r in self.plan_reports if r]
+        return max(vals) if vals else None
+
+    def close(self):
+        """Release the backend if this objective created it. Idempotent."""
+        if self._owned:
+            self._owned = False
+            self.backend.release()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
 
     # ---- parameters -------------------------------------------------------------------------
 
@@ -672,18 +709,27 @@ class Objective:
     def _call(self, fn, *args, **kw):
         t = time.perf_counter()
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            out = fn(self.volume, *args, **kw, **self._kw)
+            out = fn(self.volume, *args, **kw)
         self.passes += 1
         self.time += time.perf_counter() - t
         return out
+
+    def _plan_of(self, camera):
+        """The fixed plan of the view ``camera``."""
+        plans = self.plans()
+        for cam, plan in zip(self.cameras, plans):
+            if cam is camera:
+                return plan
+        return plans[0]
 
     def _gradient_of(self, tf_theta, camera, w):
         """``∂(Σ w·VHn)/∂A`` by one value+adjoint sweep (``w`` scaled to O(1) for the sweep)."""
         scale = float(np.max(np.abs(w), initial=0.0))
         if not scale > 0.0 or not np.isfinite(scale):
             return np.zeros(self.bins)
-        vg = self._call(self._visibility_gradient, tf_theta, camera, self._bin_arg(w / scale),
-                        normalized=True)
+        vg = self._call(self.backend.visibility_gradient, tf_theta, camera,
+                        self._bin_arg(w / scale), normalized=True,
+                        sampling=self._plan_of(camera))
         return scale * np.asarray(vg.grad_opacity, dtype=np.float64).ravel()
 
     def protected(self):
@@ -693,7 +739,8 @@ class Objective:
         if self._protected is None:
             rows = []
             for cam in self.cameras:
-                hist = self._call(self._visibility_histogram, self.tf, cam)
+                hist = self._call(self.backend.visibility_histogram, self.tf, cam,
+                                  sampling=self._plan_of(cam))
                 rows.append(component_shares(hist.normalized(), self.tf) >= CONTEXT_MIN_SHARE)
             self._protected = np.array(rows)
         return self._protected
@@ -707,12 +754,14 @@ class Objective:
         out.gv_t, out.gk_t = np.zeros(p), np.zeros(p)
         target = self.visibility_target
         if target is None and with_grad:
-            vg = self._call(self._visibility_gradient, tf_theta, cam,
-                            self._bin_arg(self.importance), normalized=True)
+            vg = self._call(self.backend.visibility_gradient, tf_theta, cam,
+                            self._bin_arg(self.importance), normalized=True,
+                            sampling=self._plan_of(cam))
             hist = vg.histogram
             out.gv_a = -np.asarray(vg.grad_opacity, dtype=np.float64).ravel()
         else:
-            hist = self._call(self._visibility_histogram, tf_theta, cam)
+            hist = self._call(self.backend.visibility_histogram, tf_theta, cam,
+                              sampling=self._plan_of(cam))
         vhn_2d = hist.normalized()      # (Nv, Ng) for 2D bins: shares_vjp needs the shape
         vhn = vhn_2d.ravel()
         out.hist, out.vhn = hist, vhn
@@ -834,6 +883,12 @@ class Objective:
                                "penalty": e_k}
         if steps is not None:
             info["fd_steps"] = steps
+        plan = self.plans()[0]
+        info["sampling"] = {"slices": plan.slices, "integration": plan.integration,
+                            "substeps": plan.substeps, "error_estimate": self.error_estimate(),
+                            "tolerance": (self.sampling.tolerance_for("histogram")
+                                          if self.sampling.auto else None)}
+        info["backend"] = getattr(self.backend, "description", type(self.backend).__name__)
         if self.bins_2d is not None:  # the tables as (Nv, Ng)
             a = a.reshape(self.bins_2d)
             grad_opacity = None if grad_opacity is None else grad_opacity.reshape(self.bins_2d)
@@ -873,10 +928,10 @@ class Objective:
         return grad
 
 
-def evaluate(volume, tf, camera, *, renderer=None, target=None, importance=None,
-             weights=(0.5, 0.5, 1.0), bounds=None, gradient="adjoint", bins=256, slices=256,
-             interpolation="linear", opacity_unit=None, fd_step=None, visibility_target=None,
-             fit="all", context="auto", view_weights=None, integration="sampled"):
+def evaluate(volume, tf, camera, *, renderer="auto", sampling=None, target=None,
+             importance=None, weights=(0.5, 0.5, 1.0), bounds=None, gradient="adjoint",
+             fd_step=None, visibility_target=None, fit="all", context="auto",
+             view_weights=None, **options):
     """The energy of ``tf`` (paper eq. 8), its terms and its gradient.
 
     Parameters
@@ -887,8 +942,13 @@ def evaluate(volume, tf, camera, *, renderer=None, target=None, importance=None,
     camera : Camera or sequence of Camera
         One view, or several: ``E_V`` and the context term are then the weighted means over
         the views (``view_weights``), with their exact gradient, and ``histogram`` is a list.
-    renderer : Renderer, optional
-        GPU backend; ``None`` runs on the float64 reference (:mod:`vdtf.reference`).
+    renderer : "auto", "gpu", "reference", Backend, backend class or factory
+        Where the passes run (:func:`vdtf.backend.as_backend`): ``"auto"`` (default) the GPU
+        when an OpenGL context can be made, else the float64 reference with a warning.
+    sampling : Sampling, optional
+        How the backend integrates (:class:`vdtf.Sampling`); the sampling keywords
+        (``**options``) replace its fields. Under ``slices="auto"`` (the default) the plan is
+        chosen once for the start and its ``error_estimate`` is in ``info["sampling"]``.
     target : TransferFunction or array_like of shape (bins,), optional
         The user's opacity ``O`` in ``[0, 1]``; default ``tf`` itself (then ``E_S = 0``).
     importance : TransferFunction or array_like of shape (bins,), optional
@@ -903,8 +963,6 @@ def evaluate(volume, tf, camera, *, renderer=None, target=None, importance=None,
         ``"adjoint"``: exact, one forward and one adjoint sweep (design §4); ``"fd"``: central
         differences through the backend, ``2P`` extra histograms (one-sided at the edge of a
         parameter's domain), steps from :meth:`Objective.fd_steps`; ``None``: no gradient.
-    bins, slices, interpolation, opacity_unit
-        Sampling, passed to the backend (see :func:`vdtf.reference.visibility_histogram`).
     fd_step : float, optional
         Relative step of ``"fd"`` (default 1e-5 on the reference, 1e-3 on a renderer).
     visibility_target : array_like, optional
@@ -923,8 +981,10 @@ def evaluate(volume, tf, camera, *, renderer=None, target=None, importance=None,
         visibility target; ``None``/``False`` turns it off (the paper's plain E_V).
     view_weights : sequence of float, optional
         Weights of several views (default equal), normalized to sum 1.
-    integration : {"sampled", "preintegrated", "quadratic"}
-        How the backend integrates along the rays (:func:`vdtf.reference.visibility_histogram`).
+    **options
+        Fields of :class:`vdtf.Sampling` (``bins``, ``slices``, ``tolerance``,
+        ``integration``, ``substeps``, ``interpolation``, ``opacity_unit``,
+        ``skip_threshold``, ``histogram_method``, ``region``).
 
     Returns
     -------
@@ -962,16 +1022,15 @@ def evaluate(volume, tf, camera, *, renderer=None, target=None, importance=None,
     >>> vol = vdtf.Volume(np.linspace(0, 1, 8**3).reshape(8, 8, 8))
     >>> tf = vdtf.GaussianMixture([0.3, 0.7], [0.1, 0.1], [0.4, 0.8])
     >>> cam = vdtf.Camera.orbit(30, 20, size=(12, 12))
-    >>> e = vdtf.energy.evaluate(vol, tf, cam, bins=32, slices=16)
+    >>> e = vdtf.energy.evaluate(vol, tf, cam, bins=32, slices=16, renderer="reference")
     >>> e.terms["S"], e.grad.shape
     (0.0, (6,))
     >>> bool(-1.0 <= e.terms["V"] <= 0.0)
     True
     """
     check_gradient(gradient)
-    obj = Objective(volume, tf, camera, renderer=renderer, target=target, importance=importance,
-                    weights=weights, bounds=bounds, bins=bins, slices=slices,
-                    interpolation=interpolation, opacity_unit=opacity_unit, fd_step=fd_step,
-                    visibility_target=visibility_target, fit=fit, context=context,
-                    view_weights=view_weights, integration=integration)
-    return obj(tf.params, gradient=gradient)
+    with Objective(volume, tf, camera, renderer=renderer, sampling=sampling, target=target,
+                   importance=importance, weights=weights, bounds=bounds, fd_step=fd_step,
+                   visibility_target=visibility_target, fit=fit, context=context,
+                   view_weights=view_weights, **options) as obj:
+        return obj(tf.params, gradient=gradient)

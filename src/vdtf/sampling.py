@@ -18,6 +18,7 @@ This module is numpy only.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 from dataclasses import dataclass
@@ -28,44 +29,21 @@ from . import validation
 from .camera import Camera
 from .validation import INTERPOLATIONS
 
-__all__ = ["SlicePlan", "plan_slices", "check_bins", "check_slices", "check_interpolation",
+__all__ = ["Sampling", "check_sampling", "VH_TOLERANCE", "IMAGE_TOLERANCE", "SlicePlan", "plan_slices", "check_bins", "check_slices", "check_interpolation",
            "opacity_table", "bin_table", "extinction", "resolve_colormap", "check_min_transmittance",
            "check_flag", "check_background", "INTERPOLATIONS", "Preparation", "prepare",
            "INFO_KEYS", "info_record", "PixelRegion", "check_region", "INTEGRATIONS",
            "check_integration", "check_substeps", "MAX_SUBSTEPS", "check_skip_threshold",
            "PREINTEGRATIONS", "is_preintegrated"]
 
-#: The integrations along a ray: ``"sampled"`` (the paper's point samples on the slice planes),
-#: ``"preintegrated"`` (exact for a value linear along each piece between voxel planes) and
-#: ``"quadratic"`` (exact for a value quadratic along each piece, through its ends and its
-#: middle); see :func:`vdtf.reference.segments`.
-INTEGRATIONS = ("sampled", "preintegrated", "quadratic")
-#: The integrations that walk the pieces between voxel planes instead of the slice planes.
-PREINTEGRATIONS = ("preintegrated", "quadratic")
-#: Largest ``substeps`` (equal pieces per segment of pre-integration).
-MAX_SUBSTEPS = 64
-
-
-def check_integration(value, name="integration"):
-    """The integration along a ray: one of :data:`INTEGRATIONS`."""
-    return validation.check_choice(value, name, INTEGRATIONS)
-
-
-def is_preintegrated(integration):
-    """Whether ``integration`` walks the pieces between voxel planes (:data:`PREINTEGRATIONS`)."""
-    return integration in PREINTEGRATIONS
-
-
-def check_substeps(value, name="substeps"):
-    """Pieces per pre-integration segment: an integer in [1, :data:`MAX_SUBSTEPS`]."""
-    return validation.check_int(value, name, minimum=1, maximum=MAX_SUBSTEPS)
-
-
-def check_skip_threshold(value, name="skip_threshold"):
-    """The empty-space skipping threshold: a finite opacity in [0, 1) (0 skips nothing)."""
-    return validation.check_real(value, name, ge=0.0, lt=1.0)
-
 # The checks live in vdtf.validation; these names stay importable from here.
+INTEGRATIONS = validation.INTEGRATIONS
+PREINTEGRATIONS = validation.PREINTEGRATIONS
+MAX_SUBSTEPS = validation.MAX_SUBSTEPS
+check_integration = validation.check_integration
+check_substeps = validation.check_substeps
+check_skip_threshold = validation.check_skip_threshold
+check_min_transmittance = validation.check_min_transmittance
 check_bins = validation.check_bins
 check_slices = validation.check_slices
 check_interpolation = validation.check_interpolation
@@ -73,9 +51,226 @@ check_flag = validation.check_flag
 check_background = validation.check_background
 
 
-def check_min_transmittance(value):
-    """Validate the early-ray-termination threshold of an image pass: a number in [0, 1)."""
-    return validation.check_real(value, "min_transmittance", ge=0.0, lt=1.0)
+def is_preintegrated(integration):
+    """Whether ``integration`` walks the pieces between voxel planes (:data:`PREINTEGRATIONS`)."""
+    return integration in PREINTEGRATIONS
+
+
+#: Default tolerance of a visibility histogram (and of the energy, its gradient and the
+#: optimizer) under ``slices="auto"``: the relative L1 distance ``Σ|VH − VH*|/Σ VH*`` to the
+#: converged histogram. At 2e-3 a bell's share is right to a fifth of a percentage point.
+VH_TOLERANCE = 2e-3
+#: Default tolerance of an image under ``slices="auto"``: the mean absolute RGBA error against
+#: the converged image (1e-3: a quarter of an 8-bit level).
+IMAGE_TOLERANCE = 1e-3
+
+_UNSET = object()
+
+
+@dataclass(frozen=True, eq=False)
+class Sampling:
+    """How a call integrates along its rays: one frozen value every layer passes on whole.
+
+    Every backend method (:meth:`vdtf.Renderer.visibility_histogram`, ``render``,
+    ``visibility_gradient``, ``transmittance``; the same on :class:`vdtf.ReferenceRenderer`),
+    :func:`vdtf.energy.evaluate`, :func:`vdtf.optimize`, :func:`vdtf.explore`, the batch runs and
+    the command line take ``sampling=``; their individual keywords (``bins=``, ``slices=``, ...)
+    are merged into it (:meth:`merge`), so a field added here reaches every layer.
+
+    Parameters
+    ----------
+    bins : int, (int, int) or None
+        ``N`` bins of a 1D histogram, or ``(Nv, Ng)`` of a 2D one (value × gradient magnitude);
+        ``None``: 256 for a 1D transfer function, ``(256, 64)`` for a 2D one.
+    slices : int or "auto"
+        View-aligned slice planes across the volume's depth, or ``"auto"`` (default): the
+        backend picks the integration, the slices and the substeps that meet ``tolerance`` at
+        the least cost (:mod:`vdtf.accuracy`). A fixed ``slices=N`` means exactly ``N``.
+    tolerance : float, optional
+        The error ``"auto"`` must meet: the relative L1 distance of the VH to the converged one
+        (default :data:`VH_TOLERANCE`) or, for an image, its mean absolute RGBA error
+        (default :data:`IMAGE_TOLERANCE`). At least :data:`vdtf.validation.MIN_TOLERANCE`.
+    integration : {"auto", "sampled", "preintegrated", "quadratic"}
+        Point samples on the slice planes (the paper's method), or the exact integral of a value
+        linear or quadratic along each piece between voxel planes. ``"auto"`` (default): chosen
+        with the slices under ``slices="auto"``, else ``"sampled"``.
+    substeps : int, optional
+        Equal pieces per pre-integration segment (``None``: chosen under ``"auto"``, else 1).
+    interpolation : {"linear", "nearest"}
+    opacity_unit : float, optional
+        The distance ``u`` of the opacity correction (default: the smallest voxel spacing).
+    skip_threshold : float
+        Empty-space skipping: bricks whose largest opacity is below this are left out (0, the
+        default, skips nothing).
+    histogram_method : str
+        The histogram pass: ``"auto"``, ``"compute"``, ``"scatter"``, ``"gather"`` on the GPU,
+        ``"auto"``/``"reference"`` on the reference.
+    min_transmittance : float
+        Early ray termination of image passes (histograms never stop early).
+    region : (x0, y0, x1, y1), ndarray of bool or None
+        The pixels a histogram or gradient measures (:func:`check_region`).
+
+    Examples
+    --------
+    >>> s = Sampling(bins=64, slices=128)
+    >>> s.slices, s.integration, s.resolved().integration
+    (128, 'auto', 'sampled')
+    >>> Sampling.merge(s, slices=32, bins=None).slices
+    32
+    >>> Sampling(slices=0)
+    Traceback (most recent call last):
+        ...
+    ValueError: slices must be an integer in [1, 65536], got 0 (int)
+    """
+
+    bins: object = None
+    slices: object = "auto"
+    tolerance: object = None
+    integration: str = "auto"
+    substeps: object = None
+    interpolation: str = "linear"
+    opacity_unit: object = None
+    skip_threshold: float = 0.0
+    histogram_method: str = "auto"
+    min_transmittance: float = 1e-6
+    region: object = None
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        if self.bins is not None:
+            set_(self, "bins", validation.check_bins_any(self.bins))
+        set_(self, "slices", validation.check_slices_or_auto(self.slices))
+        set_(self, "tolerance", validation.check_tolerance(self.tolerance))
+        set_(self, "integration", check_integration(self.integration, allow_auto=True))
+        set_(self, "substeps", check_substeps(self.substeps, allow_none=True))
+        check_interpolation(self.interpolation)
+        set_(self, "opacity_unit", validation.check_opacity_unit(self.opacity_unit))
+        set_(self, "skip_threshold", check_skip_threshold(self.skip_threshold))
+        if not isinstance(self.histogram_method, str):
+            raise TypeError(f"histogram_method must be a string naming the histogram pass, got "
+                            f"{validation.describe(self.histogram_method)}")
+        set_(self, "min_transmittance", check_min_transmittance(self.min_transmittance))
+        region = self.region
+        if isinstance(region, np.ndarray):
+            region = np.array(region)
+            region.setflags(write=False)
+            set_(self, "region", region)
+        elif region is not None:
+            try:
+                set_(self, "region", tuple(region))
+            except TypeError:
+                raise TypeError(f"region must be None, a pixel rectangle (x0, y0, x1, y1) or a "
+                                f"boolean mask, got {validation.describe(region)}") from None
+
+    # ---- building ---------------------------------------------------------------------------
+
+    @classmethod
+    def fields(cls) -> tuple:
+        """The field names, in order."""
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
+    def merge(cls, sampling=None, /, **overrides) -> "Sampling":
+        """``sampling`` (default ``Sampling()``) with the given keywords replacing its fields.
+
+        A keyword given as ``None`` is left out (every call's keywords default to ``None``,
+        "not given"). ``method`` is the old spelling of ``histogram_method``.
+
+        Raises
+        ------
+        TypeError
+            For ``sampling`` that is not a :class:`Sampling`, or a keyword that is not a field.
+        """
+        if sampling is None:
+            sampling = cls()
+        elif not isinstance(sampling, cls):
+            raise TypeError(f"sampling must be a vdtf.Sampling or None, got "
+                            f"{validation.describe(sampling)}")
+        names = cls.fields()
+        given = {}
+        for key, value in overrides.items():
+            if key not in names:
+                raise TypeError(f"unexpected sampling keyword {key!r}; a vdtf.Sampling has "
+                                f"{', '.join(names)}")
+            if value is not None and value is not _UNSET:
+                given[key] = value
+        return dataclasses.replace(sampling, **given) if given else sampling
+
+    def replace(self, **changes) -> "Sampling":
+        """A copy with ``changes`` (validated as the constructor does)."""
+        return dataclasses.replace(self, **changes)
+
+    # ---- reading ----------------------------------------------------------------------------
+
+    @property
+    def auto(self) -> bool:
+        """Whether the backend picks the plan (``slices="auto"``)."""
+        return self.slices == "auto"
+
+    def bins_for(self, tf):
+        """The bins of a call with transfer function ``tf``: :attr:`bins`, or the default
+        for the kind of ``tf`` (``(256, 64)`` for a 2D one, else 256)."""
+        if self.bins is not None:
+            return self.bins
+        return (256, 64) if getattr(tf, "ndim", 1) == 2 else 256
+
+    def is_2d(self, tf) -> bool:
+        """Whether a call with ``tf`` is two-dimensional (a 2D transfer function or pair
+        bins)."""
+        return not isinstance(self.bins_for(tf), int)
+
+    def resolved(self, *, slices=256, integration="sampled", substeps=1) -> "Sampling":
+        """A fixed plan: ``"auto"`` fields replaced by the given values (the plan a call runs
+        when it cannot or need not estimate)."""
+        return dataclasses.replace(
+            self, slices=slices if self.auto else self.slices,
+            integration=integration if self.integration == "auto" else self.integration,
+            substeps=substeps if self.substeps is None else self.substeps)
+
+    def tolerance_for(self, goal) -> float:
+        """The tolerance of ``goal`` (``"histogram"`` or ``"image"``)."""
+        if self.tolerance is not None:
+            return self.tolerance
+        return IMAGE_TOLERANCE if goal == "image" else VH_TOLERANCE
+
+    def as_dict(self) -> dict:
+        """The fields as a dict (the region as a box or ``"mask"``), for reports and JSON."""
+        out = {name: getattr(self, name) for name in self.fields()}
+        if isinstance(self.region, np.ndarray):
+            out["region"] = "mask"
+        return out
+
+    def __eq__(self, other):
+        if not isinstance(other, Sampling):
+            return NotImplemented
+        a, b = self.as_dict(), other.as_dict()
+        if isinstance(self.region, np.ndarray) or isinstance(other.region, np.ndarray):
+            if not (isinstance(self.region, np.ndarray) and isinstance(other.region, np.ndarray)
+                    and np.array_equal(self.region, other.region)):
+                return False
+        return a == b
+
+    __hash__ = None
+
+    def __repr__(self):
+        default = Sampling.__new__(Sampling)
+        parts = []
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray):
+                parts.append(f"{f.name}=<mask {v.shape}>")
+            elif v != f.default:
+                parts.append(f"{f.name}={v!r}")
+        del default
+        return f"Sampling({', '.join(parts)})"
+
+
+def check_sampling(sampling, name="sampling"):
+    """``None`` (the defaults) or a :class:`Sampling`."""
+    if sampling is None or isinstance(sampling, Sampling):
+        return sampling
+    raise TypeError(f"{name} must be a vdtf.Sampling or None, got "
+                    f"{validation.describe(sampling)}")
 
 
 def bin_table(value, bins, name, *, unit_interval=False):
@@ -277,9 +472,7 @@ class Preparation:
         return self.plan.camera.size
 
 
-def prepare(volume, tf, camera, *, bins=256, slices=256, interpolation="linear",
-            opacity_unit=None, size=None, region=None, integration="sampled",
-            substeps=1) -> Preparation:
+def prepare(volume, tf, camera, *, sampling=None, size=None, **fields) -> Preparation:
     """Validate one call's arguments and derive its slice plan and tables.
 
     Parameters
@@ -288,20 +481,12 @@ def prepare(volume, tf, camera, *, bins=256, slices=256, interpolation="linear",
     tf : TransferFunction or array_like of shape (bins,)
         Opacity transfer function or the opacity table itself.
     camera : Camera
-    bins, slices : int
-    interpolation : {"linear", "nearest"}
-    opacity_unit : float, optional
+    sampling : Sampling, optional
+        A fixed plan (``slices`` an integer; ``integration`` ``"auto"`` means ``"sampled"``,
+        ``substeps`` ``None`` means 1); ``**fields`` replace its fields (:meth:`Sampling.merge`).
+        ``bins`` must be a single count here: 2D calls flatten their table first.
     size : (int, int), optional
         Image size ``(width, height)`` that overrides the camera's (a renderer's ``size``).
-    region : tuple of 4 ints or ndarray of bool, optional
-        The pixels to measure, see :func:`check_region`.
-    integration : {"sampled", "preintegrated", "quadratic"}
-        Point samples on the slice planes, or the exact integral of a value linear
-        (``"preintegrated"``) or quadratic (``"quadratic"``) along each piece between voxel
-        planes (:func:`vdtf.reference.segments`).
-    substeps : int
-        With ``"preintegrated"`` or ``"quadratic"``: each segment between voxel planes and slab boundaries is cut
-        into this many equal pieces (>= 1).
 
     Returns
     -------
@@ -312,6 +497,14 @@ def prepare(volume, tf, camera, *, bins=256, slices=256, interpolation="linear",
     TypeError, ValueError
         For a bad argument, naming it.
     """
+    s = Sampling.merge(sampling, **fields)
+    if s.auto:
+        raise ValueError("prepare() needs a fixed plan (slices an integer); slices='auto' is "
+                         "resolved by the backend first")
+    s = s.resolved()
+    bins = 256 if s.bins is None else s.bins
+    slices, interpolation, opacity_unit = s.slices, s.interpolation, s.opacity_unit
+    region, integration, substeps = s.region, s.integration, s.substeps
     from .volume import Volume
 
     if not isinstance(volume, Volume):
@@ -335,7 +528,8 @@ def prepare(volume, tf, camera, *, bins=256, slices=256, interpolation="linear",
 #: The keys of every histogram's and gradient's ``info`` record, from every backend.
 INFO_KEYS = ("method", "bins", "slices", "slice_spacing", "first_depth", "opacity_unit",
              "interpolation", "size", "region", "samples", "seconds", "renderer",
-             "integration", "skipped", "downsampled")
+             "integration", "skipped", "downsampled", "substeps", "tolerance", "error_estimate",
+             "auto", "bricks")
 
 
 def info_record(prep, *, method, renderer, seconds=None, samples=None, skipped=0.0,
@@ -365,7 +559,10 @@ def info_record(prep, *, method, renderer, seconds=None, samples=None, skipped=0
     Notes
     -----
     ``info["region"]`` is ``None`` for the whole image, else the box ``(x0, y0, x1, y1)`` of
-    the region's pixels (:attr:`PixelRegion.box`).
+    the region's pixels (:attr:`PixelRegion.box`). Under ``slices="auto"`` the backend fills
+    ``tolerance``, ``error_estimate`` (the estimated relative L1 error of this VH against the
+    converged one) and ``auto`` (the :class:`vdtf.accuracy.AutoReport`); ``bricks`` is the
+    number of bricks the passes ran over (1: the volume in one piece).
     """
     plan = prep.plan
     return {"method": method, "bins": prep.bins, "slices": plan.slices,
@@ -375,7 +572,9 @@ def info_record(prep, *, method, renderer, seconds=None, samples=None, skipped=0
             "samples": None if samples is None else int(samples),
             "seconds": None if seconds is None else float(seconds), "renderer": renderer,
             "integration": prep.integration, "skipped": float(skipped),
-            "downsampled": None if downsampled is None else tuple(int(v) for v in downsampled)}
+            "downsampled": None if downsampled is None else tuple(int(v) for v in downsampled),
+            "substeps": prep.substeps, "tolerance": None, "error_estimate": None, "auto": None,
+            "bricks": 1}
 
 
 @dataclass(frozen=True)

@@ -63,6 +63,9 @@ __all__ = [
     "check_value_range", "check_bins", "check_slices", "check_interpolation", "check_size",
     "check_color", "check_background", "check_dtype", "check_opacity_unit",
     "MAX_GRADIENT_BINS", "MAX_BINS_2D", "check_bins_2d",
+    "INTEGRATIONS", "PREINTEGRATIONS", "MAX_SUBSTEPS", "FILTERINGS", "MIN_TOLERANCE",
+    "check_integration", "check_substeps", "check_skip_threshold", "check_min_transmittance",
+    "check_tolerance", "check_slices_or_auto", "check_bins_any", "check_filtering",
 ]
 
 #: Fewest and most histogram / transfer-function bins.
@@ -80,6 +83,20 @@ MAX_IMAGE_SIDE = 16384
 MAX_POSITIONS = 2 ** 20
 #: The sampling filters: trilinear or nearest-voxel.
 INTERPOLATIONS = ("linear", "nearest")
+#: The integrations along a ray: ``"sampled"`` (the paper's point samples on the slice planes),
+#: ``"preintegrated"`` (exact for a value linear along each piece between voxel planes) and
+#: ``"quadratic"`` (exact for a value quadratic along each piece, through its ends and its
+#: middle); see :func:`vdtf.reference.segments`.
+INTEGRATIONS = ("sampled", "preintegrated", "quadratic")
+#: The integrations that walk the pieces between voxel planes instead of the slice planes.
+PREINTEGRATIONS = ("preintegrated", "quadratic")
+#: Largest ``substeps`` (equal pieces per segment of pre-integration).
+MAX_SUBSTEPS = 64
+#: How an image pass interpolates: in the shader (exact) or by the texture unit.
+FILTERINGS = ("shader", "texture")
+#: Smallest accuracy tolerance: float32 compositing over thousands of slices rounds at about
+#: 1e-6 relative, so a tolerance below 1e-5 cannot be checked on a GPU backend.
+MIN_TOLERANCE = 1e-5
 
 
 def describe(value, limit=80):
@@ -548,6 +565,79 @@ def check_bins_2d(bins, name="bins"):
 def check_slices(slices, name="slices"):
     """A slice count: an integer in [1, :data:`MAX_SLICES`] = [1, 65536]."""
     return check_int(slices, name, minimum=1, maximum=MAX_SLICES)
+
+
+def check_slices_or_auto(slices, name="slices"):
+    """``"auto"`` (the backend picks the plan that meets a tolerance) or a slice count
+    (:func:`check_slices`)."""
+    if isinstance(slices, str):
+        if slices != "auto":
+            raise ValueError(f"{name} must be 'auto' or an integer in [1, {MAX_SLICES}], got "
+                             f"{describe(slices)}")
+        return slices
+    return check_slices(slices, name)
+
+
+def check_bins_any(bins, name="bins"):
+    """Bins of a 1D histogram (an integer, :func:`check_bins`) or of a 2D one (a pair,
+    :func:`check_bins_2d`)."""
+    if is_integer(bins):
+        return check_bins(bins, name)
+    if isinstance(bins, (tuple, list, np.ndarray)):
+        return check_bins_2d(bins, name)
+    raise TypeError(f"{name} must be an integer (1D bins N) or a pair (Nv, Ng) (2D bins), got "
+                    f"{describe(bins)}")
+
+
+def check_integration(value, name="integration", *, allow_auto=False):
+    """The integration along a ray: one of :data:`INTEGRATIONS` (or ``"auto"``)."""
+    if allow_auto and isinstance(value, str) and value == "auto":
+        return value
+    return check_choice(value, name, INTEGRATIONS + (("auto",) if allow_auto else ()))
+
+
+def check_substeps(value, name="substeps", *, allow_none=False):
+    """Pieces per pre-integration segment: an integer in [1, :data:`MAX_SUBSTEPS`]."""
+    if allow_none and value is None:
+        return None
+    return check_int(value, name, minimum=1, maximum=MAX_SUBSTEPS)
+
+
+def check_skip_threshold(value, name="skip_threshold"):
+    """The empty-space skipping threshold: a finite opacity in [0, 1) (0 skips nothing)."""
+    return check_real(value, name, ge=0.0, lt=1.0)
+
+
+def check_min_transmittance(value, name="min_transmittance"):
+    """The early-ray-termination threshold of an image pass: a number in [0, 1)."""
+    return check_real(value, name, ge=0.0, lt=1.0)
+
+
+def check_filtering(value, name="filtering"):
+    """How an image pass interpolates: one of :data:`FILTERINGS`."""
+    return check_choice(value, name, FILTERINGS)
+
+
+def check_tolerance(value, name="tolerance"):
+    """An accuracy tolerance: ``None`` (the call's default) or a finite number in
+    [:data:`MIN_TOLERANCE`, 1).
+
+    Examples
+    --------
+    >>> check_tolerance(2e-3)
+    0.002
+    >>> check_tolerance(1e-9)
+    Traceback (most recent call last):
+        ...
+    ValueError: tolerance must be at least 1e-05: below that float32 compositing cannot deliver (or check) it, got 1e-09
+    """
+    if value is None:
+        return None
+    tol = check_real(value, name, gt=0.0, lt=1.0)
+    if tol < MIN_TOLERANCE:
+        raise ValueError(f"{name} must be at least {MIN_TOLERANCE:g}: below that float32 "
+                         f"compositing cannot deliver (or check) it, got {value!r}")
+    return tol
 
 
 def check_interpolation(interpolation, name="interpolation"):

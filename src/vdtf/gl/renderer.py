@@ -20,17 +20,20 @@ import warnings
 
 import numpy as np
 
+from ..adjoint import VisibilityGradient, adjoint_weights, dtau_dopacity
+from ..backend import BackendBase, Capabilities
 from ..histogram import VisibilityHistogram
-from ..reference import VisibilityGradient, adjoint_weights, dtau_dopacity
 from ..sampling import (bin_table, check_background, check_bins, check_flag,
                         check_min_transmittance, check_skip_threshold, info_record,
-                        is_preintegrated, prepare, resolve_colormap)
+                        is_preintegrated, prepare)
+from ..transfer2d import table_2d as table
+from ..validation import FILTERINGS, INTEGRATIONS, check_filtering
 from ..volume import Volume
 from .bricks import QUADRATIC_WIDEN, brick_grid, skipped_fraction, visible_bricks
 from .compute_pass import run_compute
 from .context import (GLUnavailableError, context_platform, create_context,
                       current_egl_context, default_memory_budget, egl_context)
-from .resources import MAX_CACHED, Resources
+from .resources import Resources
 from .slice_pass import composite_slices, gather_histogram, read_image, scatter_histogram
 from .textures import VolumeTextures, check_data_layout, check_memory_budget, check_on_large
 
@@ -38,8 +41,6 @@ __all__ = ["Renderer", "HISTOGRAM_METHODS", "RENDER_METHODS", "FILTERINGS"]
 
 HISTOGRAM_METHODS = ("auto", "compute", "scatter", "gather")
 RENDER_METHODS = ("auto", "compute", "slices")
-FILTERINGS = ("shader", "texture")
-_MAX_CACHED = MAX_CACHED  # the name the cache tests know
 
 
 def _current(method):
@@ -62,7 +63,7 @@ def _current(method):
 HISTOGRAM_2D_METHODS = ("auto", "compute", "scatter")
 
 
-class Renderer:
+class Renderer(BackendBase):
     """A headless OpenGL renderer for volumes and visibility histograms.
 
     Parameters
@@ -192,12 +193,6 @@ class Renderer:
         if self._own_context:
             self.ctx.release()
 
-    def __del__(self):  # pragma: no cover - depends on the garbage collector
-        try:
-            self.release()
-        except Exception:
-            pass
-
     def _make_current(self):
         """Make the context current and check that it still works.
 
@@ -268,38 +263,28 @@ class Renderer:
         """``"gpu: <GL renderer string>"``, as :func:`vdtf.backend.open_renderer` reports it."""
         return f"gpu: {self.renderer_string}"
 
-    # the caches and textures, for the tests that check what is kept
     @property
-    def _programs(self):
-        return self._res.programs
+    def capabilities(self):
+        """What this backend can do (:class:`vdtf.backend.Capabilities`)."""
+        return Capabilities(name="gpu", histogram_methods=HISTOGRAM_METHODS,
+                            render_methods=RENDER_METHODS, integrations=INTEGRATIONS,
+                            integrations_2d=("sampled",), region=True, gradient=True,
+                            auto_slices=True, precision="float32",
+                            max_bins=self.max_texture_size, shading=True,
+                            filtering=FILTERINGS, piece_methods=("auto", "compute"))
 
     @property
-    def _tables(self):
-        return self._res.tables
+    def resources(self):
+        """The caches of compiled programs, tables, buffers and targets
+        (:class:`vdtf.gl.resources.Resources`; at most
+        :data:`vdtf.gl.resources.MAX_CACHED` of each kind are kept)."""
+        return self._res
 
     @property
-    def _buffers(self):
-        return self._res.buffers
-
-    @property
-    def _targets(self):
-        return self._res.targets
-
-    @property
-    def _poly_vao(self):
-        return self._res.vaos
-
-    @property
-    def _volume_tex(self):
-        return None if self._textures is None else self._textures.data
-
-    @property
-    def _gradient_tex(self):
-        return None if self._textures is None else self._textures.gradient
-
-    @property
-    def _filtered_tex(self):
-        return None if self._textures is None else self._textures.filtered
+    def textures(self):
+        """The :class:`~vdtf.gl.textures.VolumeTextures` of the volume drawn last, or
+        ``None``."""
+        return self._textures
 
     # ------------------------------------------------------------------ common setup
     def _upload_volume(self, volume):
@@ -322,29 +307,27 @@ class Renderer:
         self.stats["uploads"] += 1
         return self._textures
 
-    def _prepare(self, volume, tf, camera, bins, slices, interpolation, opacity_unit,
-                 region=None, integration="sampled", substeps=1):
-        """Validate a call (:func:`vdtf.sampling.prepare`), upload the volume; the
-        preparation, the volume's textures and the sampling defines of ``common.glsl``."""
+    def _prepare(self, volume, tf, camera, s, region=True):
+        """Validate a call of fixed plan ``s`` (:func:`vdtf.sampling.prepare`), upload the
+        volume; the preparation, the volume's textures and the sampling defines of
+        ``common.glsl``. ``region=False``: an image pass (every pixel)."""
         self._check_alive()
         if not isinstance(volume, Volume):
             raise TypeError(f"volume must be a vdtf.Volume, got {type(volume).__name__}")
-        bins = check_bins(bins)
+        bins = check_bins(s.bins_for(tf))
         if bins > self.max_texture_size:
             # the opacity, colour and histogram tables are textures one bin per texel wide
             raise ValueError(f"bins must be at most {self.max_texture_size} on this driver (its "
                              f"texture width limit), got {bins}")
-        prep = prepare(volume, tf, camera, bins=bins, slices=slices,
-                       interpolation=interpolation, opacity_unit=opacity_unit, size=self.size,
-                       region=region, integration=integration, substeps=substeps)
+        s = s.replace(bins=bins, region=s.region if region else None)
+        prep = prepare(volume, tf, camera, sampling=s)
         tex = self._upload_volume(volume)
         if tex.proxy is not None:  # a downsampled upload: the passes sample its grid
             # same camera and opacity unit as the volume's own
-            prep = prepare(tex.proxy, tf, prep.plan.camera, bins=bins, slices=slices,
-                           interpolation=interpolation, opacity_unit=prep.plan.unit,
-                           region=region, integration=integration, substeps=substeps)
+            prep = prepare(tex.proxy, tf, prep.plan.camera,
+                           sampling=s.replace(opacity_unit=prep.plan.unit))
         masked = prep.region is not None and prep.region.mask is not None
-        defines = dict(DATA_KIND=tex.kind, INTERP_LINEAR=int(interpolation == "linear"),
+        defines = dict(DATA_KIND=tex.kind, INTERP_LINEAR=int(s.interpolation == "linear"),
                        HAS_NONFINITE=int(bool(volume.has_nonfinite) and tex.kind == 0),
                        SHADING=0, HW_FILTER=0, FILTER_PAIRS=0, REGION_MASK=int(masked),
                        CELL_LAYOUT=tex.cell_layout, PAIR_BITS=tex.pair_bits)
@@ -390,7 +373,8 @@ class Renderer:
                     best = float("inf")
                     for _ in range(3):
                         t = time.perf_counter()
-                        self.visibility_histogram(vol, tf, cam, bins=64, slices=48, method=m)
+                        self.visibility_histogram(vol, tf, cam, bins=64, slices=48,
+                                                  histogram_method=m)
                         best = min(best, time.perf_counter() - t)
                     timings[m] = best
             finally:
@@ -400,57 +384,37 @@ class Renderer:
             self.invalidate()
         return self._auto
 
+    # ------------------------------------------------------------------ the backend's hooks
+    # The public methods (visibility_histogram, visibility_gradient, render, transmittance and
+    # their _2d spellings) are vdtf.backend.BackendBase's: they merge the keywords into one
+    # Sampling, resolve slices="auto" and call these with a fixed plan ``s`` and the camera at
+    # its final size.
+
     @_current
-    def visibility_histogram(self, volume, tf, camera, *, bins=256, slices=256,
-                             interpolation="linear", opacity_unit=None, method="auto",
-                             region=None, integration="sampled", substeps=1,
-                             skip_threshold=0.0):
-        """The visibility histogram on the GPU (paper eq. 4); same keywords as
-        :func:`vdtf.reference.visibility_histogram`.
+    def _histogram(self, volume, tf, camera, s):
+        """The VH of one fixed plan (paper eq. 4); 2D for pair bins or a 2D transfer function.
 
-        Parameters
-        ----------
-        method : {"auto", "compute", "scatter", "gather"}
-            ``"scatter"``: the paper's method, one point per sample into a ``bins × rows`` float
-            target with additive blending (rows split by slice and pixel block, summed in
-            float64). ``"gather"``: per-tile local histograms reduced hierarchically.
-            ``"compute"``: one compute pass per pixel over all slices, accumulating per
-            workgroup in shared memory as 96-bit fixed point (exact to 2⁻⁴⁸ pixel per sample
-            and deterministic). ``"auto"``: the fastest method here, see :meth:`auto_method`.
-        region : (x0, y0, x1, y1) or ndarray of bool, shape (H, W), optional
-            Measure only these pixels (a *region VH*): a half-open pixel rectangle, columns
-            ``x0 .. x1 − 1`` and rows ``y0 .. y1 − 1``, row 0 at the top of the image
-            :meth:`render` returns (``img[y0:y1, x0:x1]``), or a boolean mask shaped like the
-            image (see :func:`vdtf.sampling.check_region`). Pixels outside are left out of the
-            work: the compute pass is dispatched over the region's box only, the slice
-            polygons are clipped to it, and the shaders skip pixels outside the mask. The VHs
-            of a partition of the image sum to the whole image's VH.
-        integration : {"sampled", "preintegrated", "quadratic"}
-            As :func:`vdtf.reference.visibility_histogram`; ``"preintegrated"`` and
-            ``"quadratic"`` run on the compute pass only (``"auto"`` then picks it;
-            ``"scatter"`` and ``"gather"`` raise).
-        substeps : int
-            Equal pieces per pre-integration segment.
-        skip_threshold : float
-            Empty-space skipping on the compute pass: leave out the bricks of 8³ voxels whose
-            values all have an opacity below this (:mod:`vdtf.gl.bricks`, with the bound on
-            the error it introduces). 0 (default) skips nothing, bit for bit; the slice passes
-            never skip.
-
-        Returns
-        -------
-        VisibilityHistogram
-            ``vh.method`` says which method ran; no colour work is done. ``vh.info`` is the
-            record of :func:`vdtf.sampling.info_record` (``samples`` is ``None``: the GPU
-            does not count them).
+        The histogram passes (``s.histogram_method``): ``"scatter"``, the paper's method, one
+        point per sample into a ``bins × rows`` float target with additive blending (rows split
+        by slice and pixel block, summed in float64); ``"gather"``, per-tile local histograms
+        reduced hierarchically; ``"compute"``, one compute pass per pixel over all slices,
+        accumulating per workgroup in shared memory as 96-bit fixed point (exact to 2⁻⁴⁸ pixel
+        per sample and deterministic); ``"auto"``, the fastest here (:meth:`auto_method`).
+        ``"preintegrated"`` and ``"quadratic"`` run on the compute pass only. A region is left
+        out of the work outside it: the compute pass is dispatched over the region's box only,
+        the slice polygons are clipped to it, and the shaders skip pixels outside the mask.
+        Empty-space skipping (``s.skip_threshold``) runs on the compute pass only.
         """
-        if not isinstance(method, str) or method not in HISTOGRAM_METHODS:
-            raise ValueError(f"method must be one of {HISTOGRAM_METHODS}, got {method!r}")
+        if s.is_2d(tf):
+            return self._histogram_2d(volume, tf, camera, s)
+        method = s.histogram_method
+        if method not in HISTOGRAM_METHODS:
+            raise ValueError(f"histogram_method must be one of {HISTOGRAM_METHODS}, got "
+                             f"{method!r}")
         if method == "auto":
-            method = "compute" if is_preintegrated(integration) else self.auto_method()
-        prep, tex, defines = self._prepare(volume, tf, camera, bins, slices, interpolation,
-                                           opacity_unit, region, integration, substeps)
-        skip = self._skip_flags(prep, tex, skip_threshold)
+            method = "compute" if is_preintegrated(s.integration) else self.auto_method()
+        prep, tex, defines = self._prepare(volume, tf, camera, s)
+        skip = self._skip_flags(prep, tex, s.skip_threshold)
         if method != "compute":
             skip = None  # the slice passes never skip
         t0 = time.perf_counter()
@@ -468,53 +432,51 @@ class Renderer:
                                    info=info)
 
     @_current
-    def render(self, volume, tf, camera, *, slices=256, colormap=None, bins=256,
-               interpolation="linear", opacity_unit=None, background=None, shading=False,
-               min_transmittance=1e-6, filtering="shader", method="auto",
-               integration="sampled", substeps=1, skip_threshold=0.0):
-        """Render ``volume``; float32 ``(H, W, 4)`` premultiplied RGBA, row 0 at the top.
-
-        Same keywords and result as :func:`vdtf.reference.render`. ``method="slices"`` draws
-        one polygon per view-aligned slice with the accumulation ping-ponged between two
-        textures; ``"compute"`` walks the same planes per pixel in one pass; ``"auto"`` picks the
-        faster here (``"compute"``). ``shading=True`` scales each sample's colour by the
-        headlight factor of :func:`vdtf.reference.shading_factor`; only then is a gradient
-        texture made (once per volume). A ray stops once its transmittance is at most
-        ``min_transmittance`` (early ray termination, as in the reference: each pixel's
-        alpha then falls short by at most that; 0 composites every sample).
-        ``filtering="texture"`` lets the texture unit interpolate in x and y from a copy of
-        the data in z pairs, and the shader between the pairs in z (uint8, uint16, int16 and
-        finite float32 data; otherwise the shader interpolates; a 3-D copy and its trilinear
-        filter where the pairs do not fit the budget, :meth:`VolumeTextures.filtered_texture
+    def _render(self, volume, tf, camera, s, *, colormap, background, shading, filtering,
+                method):
+        """The image of one fixed plan. ``method="slices"`` draws one polygon per
+        view-aligned slice with the accumulation ping-ponged between two textures;
+        ``"compute"`` walks the same planes per pixel in one pass; ``"auto"`` picks the faster
+        here (``"compute"``). ``shading=True`` scales each sample's colour by the headlight
+        factor of :func:`vdtf.reference.shading_factor`; only then is a gradient texture made
+        (once per volume). A ray stops once its transmittance is at most
+        ``s.min_transmittance``. ``filtering="texture"`` lets the texture unit interpolate in
+        x and y from a copy of the data in z pairs, and the shader between the pairs in z
+        (uint8, uint16, int16 and finite float32 data; otherwise the shader interpolates; a
+        3-D copy and its trilinear filter where the pairs do not fit the budget,
+        :meth:`VolumeTextures.filtered_texture
         <vdtf.gl.textures.VolumeTextures.filtered_texture>`): meant for GPUs, whose texture
         units filter in hardware (on llvmpipe it costs what the exact path does), but the
         filter's weights may have only 8 fractional bits, so the image can differ from the
-        reference's in samples near bin edges.
-        ``"shader"`` (default) interpolates exactly as :func:`vdtf.reference.render` and as
-        every histogram pass does. ``integration`` and ``substeps`` as
-        :func:`vdtf.reference.render` (``"preintegrated"`` and ``"quadratic"`` on the compute
-        pass only).
-        ``skip_threshold`` as :meth:`visibility_histogram` (the compute pass only).
-        """
+        reference's in samples near bin edges. ``"shader"`` interpolates exactly as the
+        reference and as every histogram pass does."""
         from ..transfer import colormap_table
 
-        if not isinstance(method, str) or method not in RENDER_METHODS:
-            raise ValueError(f"method must be one of {RENDER_METHODS}, got {method!r}")
-        prep, tex, defines = self._prepare(volume, tf, camera, bins, slices, interpolation,
-                                           opacity_unit, None, integration, substeps)
-        colours = colormap_table(resolve_colormap(colormap, tf), prep.bins)
-        stop = check_min_transmittance(min_transmittance)
-        if not isinstance(filtering, str) or filtering not in FILTERINGS:
-            raise ValueError(f"filtering must be one of {FILTERINGS}, got {filtering!r}")
+        filtering = check_filtering(filtering)
+        stop = check_min_transmittance(s.min_transmittance)
+        shading = check_flag(shading, "shading")
+        if s.is_2d(tf):
+            if method not in ("auto", "compute"):
+                raise ValueError(f"method must be 'auto' or 'compute' for a 2D render, got "
+                                 f"{method!r}")
+            prep, tex, defines = self._prepare_2d(volume, tf, camera, s, region=False)
+            nv, ng = prep.bins_2d
+            colours = np.repeat(colormap_table(colormap, nv)[:, None, :], ng,
+                                axis=1).reshape(nv * ng, 3)
+        else:
+            if not isinstance(method, str) or method not in RENDER_METHODS:
+                raise ValueError(f"method must be one of {RENDER_METHODS}, got {method!r}")
+            prep, tex, defines = self._prepare(volume, tf, camera, s, region=False)
+            colours = colormap_table(colormap, prep.bins)
         w, h = prep.size
-        if filtering == "texture" and interpolation == "linear":
+        if filtering == "texture" and s.interpolation == "linear" and prep.bins_2d is None:
             if tex.filtered_texture(volume) is not None:
                 defines["HW_FILTER"] = 1
                 defines["FILTER_PAIRS"] = int(tex.filter_pairs)
-        if check_flag(shading, "shading"):
+        if shading:
             defines["SHADING"] = 1
             tex.gradient_texture(volume)
-        skip = self._skip_flags(prep, tex, skip_threshold)
+        skip = self._skip_flags(prep, tex, s.skip_threshold) if prep.bins_2d is None else None
         if method in ("auto", "compute"):
             img = run_compute(self._res, tex, prep, defines, color=colours,
                               min_transmittance=stop, skip=skip)["image"]
@@ -529,77 +491,84 @@ class Renderer:
         return img
 
     @_current
-    def transmittance(self, volume, tf, camera, *, slices=256, bins=256, interpolation="linear",
-                      opacity_unit=None, integration="sampled", substeps=1, skip_threshold=0.0):
-        """Only sample, classify and composite: the final transmittance per pixel ``(H, W)``.
-
-        The lower bound for any histogram pass over the same samples (used by the benchmarks).
-        ``integration``, ``substeps`` and ``skip_threshold`` as :meth:`visibility_histogram`.
-        """
-        prep, tex, defines = self._prepare(volume, tf, camera, bins, slices, interpolation,
-                                           opacity_unit, None, integration, substeps)
-        skip = self._skip_flags(prep, tex, skip_threshold)
+    def _transmittance(self, volume, tf, camera, s):
+        """Only sample, classify and composite: the final transmittance per pixel ``(H, W)``,
+        the lower bound for any histogram pass over the same samples (the benchmarks')."""
+        if s.is_2d(tf):
+            prep, tex, defines = self._prepare_2d(volume, tf, camera, s, region=False)
+        else:
+            prep, tex, defines = self._prepare(volume, tf, camera, s, region=False)
+        skip = self._skip_flags(prep, tex, s.skip_threshold) if prep.bins_2d is None else None
         return run_compute(self._res, tex, prep, defines, bare=True,
                            skip=skip)["transmittance"]
 
     @_current
-    def visibility_gradient(self, volume, tf, camera, importance, *, normalized=True, bins=256,
-                            slices=256, interpolation="linear", opacity_unit=None,
-                            region=None, integration="sampled", substeps=1):
-        """``V = Σ I·VH`` (normalized or raw) and ``∂V/∂A`` in two GPU passes (docs/design.md §4).
-
-        Same keywords and result as :func:`vdtf.reference.visibility_gradient`. The forward
-        pass computes the VH and, per pixel, the summed optical depth and the last sample; the
-        adjoint pass walks the rays again, back to front, with
+    def _gradient(self, volume, tf, camera, importance, s, normalized):
+        """``V = Σ I·VH`` (normalized or raw) and ``∂V/∂A`` in two GPU passes (docs/design.md
+        §4). The forward pass computes the VH and, per pixel, the summed optical depth and the
+        last sample; the adjoint pass walks the rays again, back to front, with
         ``∂L/∂τ_k = T_{k+1}·(w_k − R_{k+1})`` (``R`` the weighted visibility behind sample
         ``k`` as if it started at ``T = 1``, so nothing cancels where ``T`` is tiny), and adds
-        ``∂L/∂τ_k · r_k/(1 − A[b_k])`` into per-workgroup float32
-        histograms (float atomics: the order of additions inside a workgroup is not fixed, so
-        the gradient is reproducible to float32 rounding, not bit for bit), summed in float64.
-        The weights ``w`` are :func:`vdtf.reference.adjoint_weights`'s, as on the reference.
-        ``region`` restricts both passes to a region's pixels, as in
-        :meth:`visibility_histogram`. ``integration`` and ``substeps`` as there; with
-        ``"preintegrated"`` or ``"quadratic"`` both passes walk the pieces, the adjoint back
-        from the end of the forward walk's last segment. Nothing is skipped here: a bin of tiny opacity can have a
-        large derivative ``∂V/∂A[b]``, which skipping its samples would drop.
-        """
-        prep, tex, defines = self._prepare(volume, tf, camera, bins, slices, interpolation,
-                                           opacity_unit, region, integration, substeps)
-        imp = bin_table(importance, prep.bins, "importance")
+        ``∂L/∂τ_k · r_k/(1 − A[b_k])`` into per-workgroup float32 histograms (float atomics:
+        the order of additions inside a workgroup is not fixed, so the gradient is reproducible
+        to float32 rounding, not bit for bit), summed in float64. The weights ``w`` are
+        :func:`vdtf.adjoint.adjoint_weights`'s, as on the reference. With ``"preintegrated"``
+        or ``"quadratic"`` both passes walk the pieces, the adjoint back from the end of the
+        forward walk's last segment. Nothing is skipped here: a bin of tiny opacity can have a
+        large derivative ``∂V/∂A[b]``, which skipping its samples would drop."""
+        from ..histogram2d import VisibilityHistogram2D
+
+        two_d = s.is_2d(tf)
+        if two_d:
+            prep, tex, defines = self._prepare_2d(volume, tf, camera, s)
+            imp = table(importance, prep.bins_2d, "importance").ravel()
+        else:
+            prep, tex, defines = self._prepare(volume, tf, camera, s)
+            imp = bin_table(importance, prep.bins, "importance")
         normalized = check_flag(normalized, "normalized")
+        shape = prep.bins_2d or (prep.bins,)
         t0 = time.perf_counter()
         vh = run_compute(self._res, tex, prep, defines, histogram=True, weights=imp)["vh"]
-        hist = VisibilityHistogram(vh, volume.value_range, method="compute", tf=tf,
-                                   volume=volume, info=info_record(
-                                       prep, method="compute", renderer=self.description,
-                                       seconds=time.perf_counter() - t0,
-                                       downsampled=tex.downsampled))
+        info = info_record(prep, method="compute", renderer=self.description,
+                           seconds=time.perf_counter() - t0, downsampled=tex.downsampled)
+        if two_d:
+            info["bins"] = prep.bins_2d
+            hist = VisibilityHistogram2D(vh.reshape(shape), volume.value_range,
+                                         volume.gradient_range, method="compute", tf=tf,
+                                         volume=volume, info=info)
+        else:
+            hist = VisibilityHistogram(vh, volume.value_range, method="compute", tf=tf,
+                                       volume=volume, info=info)
         aw = adjoint_weights(imp, vh, normalized)
         if normalized and not aw.visible:  # nothing (measurably) visible
-            return VisibilityGradient(hist, 0.0, np.zeros(prep.bins), True, {"visible": False})
+            return VisibilityGradient(hist, 0.0, np.zeros(shape), True, {"visible": False})
         adj = {"w": aw.weights, "dtau": dtau_dopacity(prep.opacity)}
         grad = run_compute(self._res, tex, prep, defines, adjoint=adj)["grad"]
-        return VisibilityGradient(hist, aw.value, grad, normalized,
+        return VisibilityGradient(hist, aw.value, grad.reshape(shape), normalized,
                                   {"visible": aw.visible, "importance_mean": aw.value})
 
-    def _prepare_2d(self, volume, tf, camera, bins, slices, interpolation, opacity_unit,
-                    region=None):
+    def _prepare_2d(self, volume, tf, camera, s, region=True):
+        """:meth:`_prepare` over the flat 2D bins ``b·Ng + c`` (TVCG 2011), with the
+        gradient-magnitude texture and the shaders' TF2D blocks."""
         from dataclasses import replace
 
-        from ..transfer2d import opacity_table_2d
         from ..validation import check_bins_2d
 
         self._check_alive()
         if not isinstance(volume, Volume):
             raise TypeError(f"volume must be a vdtf.Volume, got {type(volume).__name__}")
-        nv, ng = check_bins_2d(bins)
+        nv, ng = check_bins_2d(s.bins_for(tf))
+        if s.integration != "sampled":
+            raise ValueError(f"integration={s.integration!r} is not available for 2D bins "
+                             f"({nv}, {ng}) on this backend (it has "
+                             f"{self.capabilities.integrations_2d}); use 'sampled'")
         if nv * ng > self.max_texture_size:
             raise ValueError(f"bins = ({nv}, {ng}) needs a table of Nv·Ng = {nv * ng} texels, "
                              f"more than this driver's texture width limit "
                              f"{self.max_texture_size}")
-        table = opacity_table_2d(tf, (nv, ng))
-        prep, tex, defines = self._prepare(volume, table.ravel(), camera, nv * ng, slices,
-                                           interpolation, opacity_unit, region)
+        flat = table(tf, (nv, ng), "tf", unit_interval=True).ravel()
+        prep, tex, defines = self._prepare(volume, flat, camera, s.replace(bins=nv * ng),
+                                           region=region)
         if prep.volume is not volume:  # a downsampled upload: its gradient, on the volume's axis
             prep.volume.gradient_range = volume.gradient_range
         tex.gradient_magnitude_texture(prep.volume)
@@ -607,41 +576,20 @@ class Renderer:
         defines["TF2D_PACKED"] = int(tex.gradmag_packed)
         return replace(prep, bins_2d=(nv, ng)), tex, defines
 
-
-    def _info_2d(self, prep, method, seconds):
-        info = info_record(prep, method=method, renderer=self.description, seconds=seconds)
-        info["bins"] = prep.bins_2d
-        return info
-
-
-    @_current
-    def visibility_histogram_2d(self, volume, tf, camera, *, bins=(256, 64), slices=256,
-                                interpolation="linear", opacity_unit=None, method="auto",
-                                region=None):
-        """The 2D visibility histogram on the GPU; same keywords and result as
-        :func:`vdtf.reference.visibility_histogram_2d`.
-
-        Parameters
-        ----------
-        method : {"auto", "compute", "scatter"}
-            ``"compute"``: one compute pass per pixel (96-bit fixed point, as the 1D histogram);
-            ``"scatter"``: the paper's scatter of one point per sample into an ``Nv × Ng`` float
-            target (stacked copies summed in float64); ``"auto"``: the method
-            :meth:`auto_method` picks for 1D histograms.
-
-        Returns
-        -------
-        VisibilityHistogram2D
-        """
+    def _histogram_2d(self, volume, tf, camera, s):
+        """The 2D visibility histogram: ``"compute"`` (one compute pass per pixel, 96-bit
+        fixed point as the 1D histogram) or ``"scatter"`` (the paper's scatter of one point
+        per sample into an ``Nv × Ng`` float target, stacked copies summed in float64);
+        ``"auto"``: the method :meth:`auto_method` picks for 1D histograms."""
         from ..histogram2d import VisibilityHistogram2D
 
-        if not isinstance(method, str) or method not in HISTOGRAM_2D_METHODS:
-            raise ValueError(f"method must be one of {HISTOGRAM_2D_METHODS} for a 2D histogram, "
-                             f"got {method!r}")
+        method = s.histogram_method
+        if method not in HISTOGRAM_2D_METHODS:
+            raise ValueError(f"histogram_method must be one of {HISTOGRAM_2D_METHODS} for a 2D "
+                             f"histogram, got {method!r}")
         if method == "auto":
             method = "scatter" if self.auto_method() == "scatter" else "compute"
-        prep, tex, defines = self._prepare_2d(volume, tf, camera, bins, slices, interpolation,
-                                              opacity_unit, region)
+        prep, tex, defines = self._prepare_2d(volume, tf, camera, s)
         t0 = time.perf_counter()
         if method == "compute":
             vh = run_compute(self._res, tex, prep, defines, histogram=True)["vh"].reshape(
@@ -650,59 +598,8 @@ class Renderer:
             from .scatter2d import scatter_histogram_2d
 
             vh = scatter_histogram_2d(self._res, tex, prep, defines, self.max_texture_size)
+        info = info_record(prep, method=method, renderer=self.description,
+                           seconds=time.perf_counter() - t0)
+        info["bins"] = prep.bins_2d
         return VisibilityHistogram2D(vh, volume.value_range, volume.gradient_range, method=method,
-                                     tf=tf, volume=volume,
-                                     info=self._info_2d(prep, method, time.perf_counter() - t0))
-
-
-    @_current
-    def visibility_gradient_2d(self, volume, tf, camera, importance, *, normalized=True,
-                               bins=(256, 64), slices=256, interpolation="linear",
-                               opacity_unit=None, region=None):
-        """``V = Σ I·VH`` over the 2D bins and ``∂V/∂A[b, c]`` in two GPU passes; same
-        keywords and result as :func:`vdtf.reference.visibility_gradient_2d` (the adjoint of
-        :meth:`visibility_gradient` on the flat bins)."""
-        from ..histogram2d import VisibilityHistogram2D
-        from ..transfer2d import table_2d
-
-        prep, tex, defines = self._prepare_2d(volume, tf, camera, bins, slices, interpolation,
-                                              opacity_unit, region)
-        imp = table_2d(importance, prep.bins_2d, "importance").ravel()
-        normalized = check_flag(normalized, "normalized")
-        t0 = time.perf_counter()
-        vh = run_compute(self._res, tex, prep, defines, histogram=True, weights=imp)["vh"]
-        hist = VisibilityHistogram2D(vh.reshape(prep.bins_2d), volume.value_range,
-                                     volume.gradient_range, method="compute", tf=tf, volume=volume,
-                                     info=self._info_2d(prep, "compute", time.perf_counter() - t0))
-        aw = adjoint_weights(imp, vh, normalized)
-        if normalized and not aw.visible:
-            return VisibilityGradient(hist, 0.0, np.zeros(prep.bins_2d), True, {"visible": False})
-        adj = {"w": aw.weights, "dtau": dtau_dopacity(prep.opacity)}
-        grad = run_compute(self._res, tex, prep, defines, adjoint=adj)["grad"]
-        return VisibilityGradient(hist, aw.value, grad.reshape(prep.bins_2d), normalized,
-                                  {"visible": aw.visible, "importance_mean": aw.value})
-
-
-    @_current
-    def render_2d(self, volume, tf, camera, *, bins=(256, 64), slices=256, colormap=None,
-                  interpolation="linear", opacity_unit=None, background=None,
-                  min_transmittance=1e-6, method="auto"):
-        """Render under a 2D transfer function on the GPU (the compute pass); float32
-        ``(H, W, 4)``, same keywords and result as :func:`vdtf.reference.render_2d`."""
-        from ..transfer import colormap_table
-
-        if not isinstance(method, str) or method not in ("auto", "compute"):
-            raise ValueError(f"method must be 'auto' or 'compute' for a 2D render, got {method!r}")
-        prep, tex, defines = self._prepare_2d(volume, tf, camera, bins, slices, interpolation,
-                                              opacity_unit)
-        nv, ng = prep.bins_2d
-        cmap = resolve_colormap(colormap, tf)
-        colours = np.repeat(colormap_table(cmap, nv)[:, None, :], ng, axis=1).reshape(nv * ng, 3)
-        stop = check_min_transmittance(min_transmittance)
-        img = np.array(run_compute(self._res, tex, prep, defines, color=colours,
-                                   min_transmittance=stop)["image"], dtype=np.float32)
-        if background is not None:
-            bg = check_background(background).astype(np.float32)
-            img[..., :3] += (1.0 - img[..., 3:4]) * bg
-        return img
-
+                                     tf=tf, volume=volume, info=info)

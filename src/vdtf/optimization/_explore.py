@@ -35,10 +35,9 @@ def parameter_index(tf, parameter):
 
 
 def explore(volume, tf, camera, *, parameter, direction=+1, step=None, max_steps=50,
-            renderer=None, target=None, importance=None, weights=(0.5, 0.5, 1.0), bounds=None,
-            bins=256, slices=256, interpolation="linear", opacity_unit=None, xtol=None,
-            visibility_target=None, fit="all", context="auto", view_weights=None,
-            hard_bounds=True, integration="sampled"):
+            renderer="auto", sampling=None, target=None, importance=None,
+            weights=(0.5, 0.5, 1.0), bounds=None, xtol=None, visibility_target=None, fit="all",
+            context="auto", view_weights=None, hard_bounds=True, **sampling_options):
     """Move one parameter in one direction until the energy reaches a local minimum (paper §4.3).
 
     Parameters
@@ -56,10 +55,13 @@ def explore(volume, tf, camera, *, parameter, direction=+1, step=None, max_steps
         mean and width of Gaussian ``j``, 1 for an amplitude).
     max_steps : int
         Most steps of the growing phase (each twice the one before).
-    renderer, target, importance, weights, bounds, bins, slices, interpolation, opacity_unit
-        As for :func:`vdtf.optimize`.
-    visibility_target, context, view_weights, hard_bounds, integration
+    renderer, sampling, target, importance, weights, bounds
+        As for :func:`vdtf.optimize` (``res.backend``, ``res.sampling`` and
+        ``res.error_estimate`` as there).
+    visibility_target, context, view_weights, hard_bounds
         As for :func:`vdtf.optimize` (``camera`` may be a sequence of views too).
+    **sampling_options
+        Fields of :class:`vdtf.Sampling` (``bins``, ``slices``, ``integration``, ...).
     fit : str or array_like of bool
         As for :func:`vdtf.optimize`; ``parameter`` must be one of the free ones.
     xtol : float, optional
@@ -86,15 +88,20 @@ def explore(volume, tf, camera, *, parameter, direction=+1, step=None, max_steps
     >>> vol = vdtf.Volume(np.linspace(0, 1, 8**3).reshape(8, 8, 8))
     >>> tf = vdtf.GaussianMixture([0.3, 0.7], [0.1, 0.1], [0.4, 0.8])
     >>> cam = vdtf.Camera.orbit(30, 20, size=(12, 12))
-    >>> r = vdtf.explore(vol, tf, cam, parameter="amplitude[0]", direction=-1, bins=32, slices=16)
+    >>> r = vdtf.explore(vol, tf, cam, parameter="amplitude[0]", direction=-1, bins=32, slices=16,
+    ...                  renderer="reference")
     >>> bool(r.fun <= r.energies[0]), r.value <= 0.4
     (True, True)
     """
-    obj = Objective(volume, tf, camera, renderer=renderer, target=target, importance=importance,
-                    weights=weights, bounds=bounds, bins=bins, slices=slices,
-                    interpolation=interpolation, opacity_unit=opacity_unit,
-                    visibility_target=visibility_target, fit=fit, context=context,
-                    view_weights=view_weights, integration=integration)
+    with Objective(volume, tf, camera, renderer=renderer, sampling=sampling, target=target,
+                   importance=importance, weights=weights, bounds=bounds,
+                   visibility_target=visibility_target, fit=fit, context=context,
+                   view_weights=view_weights, **sampling_options) as obj:
+        return _explore(obj, tf, parameter, direction, step, max_steps, xtol, fit, hard_bounds)
+
+
+def _explore(obj, tf, parameter, direction, step, max_steps, xtol, fit, hard_bounds):
+    """The exploration of :func:`explore` on a built objective."""
     hard_bounds = check_flag(hard_bounds, "hard_bounds")
     i = parameter_index(tf, parameter)
     name = tf.param_names[i]
@@ -184,4 +191,6 @@ def explore(volume, tf, camera, *, parameter, direction=+1, step=None, max_steps
                          start=t0, value=float(best_t), parameter_values=values,
                          energies=energies,
                          steps=steps, nfev=obj.nfev, success=True, message=message,
-                         terms=dict(e.terms), histogram=e.histogram, shares=e.shares, energy=e)
+                         terms=dict(e.terms), histogram=e.histogram, shares=e.shares, energy=e,
+                         backend=getattr(obj.backend, "description", type(obj.backend).__name__),
+                         sampling=obj.plans()[0], error_estimate=obj.error_estimate())

@@ -71,11 +71,10 @@ def progress(disp, total, desc):
     return tqdm(total=total, desc=desc, leave=False)
 
 
-def optimize(volume, tf0, camera, *, renderer=None, target=None, importance=None,
-             weights=(0.5, 0.5, 1.0), bounds=None, method="cg", gradient="adjoint",
-             callback=None, options=None, bins=256, slices=256, interpolation="linear",
-             opacity_unit=None, visibility_target=None, fit="all", context="auto",
-             view_weights=None, hard_bounds=True, integration="sampled"):
+def optimize(volume, tf0, camera, *, renderer="auto", sampling=None, target=None,
+             importance=None, weights=(0.5, 0.5, 1.0), bounds=None, method="cg",
+             gradient="adjoint", callback=None, options=None, visibility_target=None, fit="all",
+             context="auto", view_weights=None, hard_bounds=True, **sampling_options):
     """Fit the transfer function's parameters by minimizing the energy of paper eq. 8.
 
     Parameters
@@ -86,8 +85,15 @@ def optimize(volume, tf0, camera, *, renderer=None, target=None, importance=None
     camera : Camera or sequence of Camera
         One view, or several that the one transfer function must serve: the visibility term is
         their weighted mean (``view_weights``) and ``res.histogram`` a list.
-    renderer : Renderer, optional
-        GPU backend; ``None`` runs on the float64 reference (exact, slow).
+    renderer : "auto", "gpu", "reference", Backend, backend class or factory
+        Where the passes run (:func:`vdtf.backend.as_backend`): ``"auto"`` (default) the GPU
+        when an OpenGL context can be made, else the float64 reference with a warning.
+        ``res.backend`` names the one that ran.
+    sampling : Sampling, optional
+        How the backend integrates (:class:`vdtf.Sampling`); the sampling keywords replace
+        its fields. Under ``slices="auto"`` (the default) the plan is chosen once, for
+        ``tf0``, so the energy is one function throughout; ``res.sampling`` is that plan and
+        ``res.error_estimate`` its estimated VH error.
     target : TransferFunction or array_like of shape (bins,), optional
         The user's opacity ``O`` (default: ``tf0``'s opacity).
     importance : TransferFunction or array_like of shape (bins,), optional
@@ -146,17 +152,19 @@ def optimize(volume, tf0, camera, *, renderer=None, target=None, importance=None
         Unknown keys warn (:class:`scipy.optimize.OptimizeWarning`). For scipy methods
         ``maxiter`` and ``disp`` are used as above, ``gtol``/``ftol`` and unknown keys are passed
         on to scipy (which warns about keys it does not know).
-    bins, slices, interpolation, opacity_unit
-        Sampling, passed to the backend.
-    integration : {"sampled", "preintegrated", "quadratic"}
-        How the backend integrates along the rays (:func:`vdtf.reference.visibility_histogram`).
+    **sampling_options
+        Fields of :class:`vdtf.Sampling`: ``bins``, ``slices``, ``tolerance``,
+        ``integration``, ``substeps``, ``interpolation``, ``opacity_unit``,
+        ``skip_threshold``, ``histogram_method`` (the histogram pass: ``method`` here is the
+        optimizer), ``region``.
 
     Returns
     -------
     OptimizeResult
         ``x, fun, jac, nit, nfev, njev, status, success, message`` plus ``tf``, ``terms``,
         ``histogram``, ``shares``, ``start_shares``, ``energy``, ``history``, ``passes``,
-        ``fit``.
+        ``fit``, ``backend`` (the backend's description), ``sampling`` (the plan that ran)
+        and ``error_estimate``.
 
     Raises
     ------
@@ -202,7 +210,8 @@ def optimize(volume, tf0, camera, *, renderer=None, target=None, importance=None
     >>> vol = vdtf.Volume(np.linspace(0, 1, 8**3).reshape(8, 8, 8))
     >>> tf = vdtf.GaussianMixture([0.3, 0.7], [0.1, 0.1], [0.4, 0.8])
     >>> cam = vdtf.Camera.orbit(30, 20, size=(12, 12))
-    >>> res = vdtf.optimize(vol, tf, cam, bins=32, slices=16, options={"maxiter": 5})
+    >>> res = vdtf.optimize(vol, tf, cam, bins=32, slices=16, options={"maxiter": 5},
+    ...                     renderer="reference")
     >>> bool(res.fun <= res.history[0]["energy"]), res.nit <= 5
     (True, True)
     """
@@ -224,11 +233,17 @@ def optimize(volume, tf0, camera, *, renderer=None, target=None, importance=None
     opts, _ = check_options(options, own)
     user_options = dict(options or {})
     check_tf(tf0, "tf0")
-    obj = Objective(volume, tf0, camera, renderer=renderer, target=target, importance=importance,
-                    weights=weights, bounds=bounds, bins=bins, slices=slices,
-                    interpolation=interpolation, opacity_unit=opacity_unit,
-                    fd_step=opts["fd_step"], visibility_target=visibility_target, fit=fit,
-                    context=context, view_weights=view_weights, integration=integration)
+    with Objective(volume, tf0, camera, renderer=renderer, sampling=sampling, target=target,
+                   importance=importance, weights=weights, bounds=bounds,
+                   fd_step=opts["fd_step"], visibility_target=visibility_target, fit=fit,
+                   context=context, view_weights=view_weights, **sampling_options) as obj:
+        return _run(obj, method, name, own, scipy_method, gradient, callback, opts,
+                    user_options, hard_bounds)
+
+
+def _run(obj, method, name, own, scipy_method, gradient, callback, opts, user_options,
+         hard_bounds):
+    """The optimization of :func:`optimize` on a built objective."""
     prob = Problem(obj, hard_bounds=hard_bounds, log_amplitudes=own and opts["log_amplitudes"])
     bar = progress(opts["disp"], opts["maxiter"], f"vdtf.optimize[{method}]")
     run = Run(prob, gradient, callback, bar)
@@ -256,4 +271,8 @@ def optimize(volume, tf0, camera, *, renderer=None, target=None, importance=None
                           histogram=e.histogram, shares=e.shares,
                           start_shares=start.get("shares"), energy=e, history=run.history,
                           method=method, gradient=gradient, weights=obj.weights,
-                          fit=obj.free.copy())
+                          fit=obj.free.copy(),
+                          backend=getattr(obj.backend, "description",
+                                          type(obj.backend).__name__),
+                          sampling=obj.plans()[0], plans=list(obj.plans()),
+                          error_estimate=obj.error_estimate())

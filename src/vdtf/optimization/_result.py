@@ -55,6 +55,14 @@ class OptimizeResult(scipy.optimize.OptimizeResult):
         What was run.
     fit : ndarray of bool, shape (P,)
         The parameters that were free.
+    backend : str
+        The ``description`` of the backend that ran (``"gpu: ..."``, ``"reference (numpy)"``).
+    sampling : vdtf.Sampling
+        The fixed plan of the (first) view, chosen once at the start under ``slices="auto"``;
+        ``plans`` holds one per view.
+    error_estimate : float or None
+        The estimated relative L1 error of the VHs under that plan (``None`` for a fixed
+        plan, :mod:`vdtf.accuracy`).
     """
 
 

@@ -35,16 +35,17 @@ from ..histogram import VisibilityHistogram
 from ..sampling import (bin_table, check_background, check_flag, check_min_transmittance,
                         check_skip_threshold, info_record, is_preintegrated, prepare,
                         resolve_colormap)
-from .adjoint import _adjoint_sweep, visibility_gradient
+from . import adjoint as _adjoint_module
+from . import forward as _forward_module
+from . import twod as _twod_module
+from .adjoint import _adjoint_sweep
 from .backend import _FILTERINGS, _REFERENCE_METHODS, ReferenceRenderer, _check_method
-from .forward import (DESCRIPTION, _forward, _info, _pixels, _setup, render, transmittance,
-                      visibility_histogram)
+from .forward import DESCRIPTION, _forward, _info, _pixels, _setup
 from .geometry import (_EMPTY_C, _EMPTY_F, _EMPTY_I, _finite_ends, _interpolate,
                        _monotone_parts, _quadratic, _quadratic_root, _rays_in_box, _stream,
                        samples, segments)
 from .shading import AMBIENT, DIFFUSE, gradient_field, shading_factor
-from .twod import (_forward_2d, _info_2d, _setup_2d, gradient_bins, render_2d, samples_2d,
-                   visibility_gradient_2d, visibility_histogram_2d)
+from .twod import _forward_2d, _info_2d, _setup_2d, gradient_bins, samples_2d
 
 __all__ = ["render", "visibility_histogram", "visibility_gradient", "transmittance",
            "VisibilityGradient", "ReferenceRenderer", "AdjointWeights", "adjoint_weights",
@@ -52,3 +53,38 @@ __all__ = ["render", "visibility_histogram", "visibility_gradient", "transmittan
            "DESCRIPTION", "segments"]
 __all__ += ["visibility_histogram_2d", "visibility_gradient_2d", "render_2d", "samples_2d",
             "gradient_bins"]
+
+
+_NOTE = """
+    Runs through :class:`ReferenceRenderer`, so it also takes ``sampling=`` (a
+    :class:`vdtf.Sampling`) and every field of it as a keyword; ``slices`` defaults to
+    ``"auto"`` (the plan that meets the tolerance, :mod:`vdtf.accuracy`), and a fixed
+    ``slices=N`` means exactly ``N``. A 2D transfer function or ``bins=(Nv, Ng)`` gives the 2D
+    result.
+"""
+
+
+def _through_backend(impl, method):
+    def call(volume, tf, camera, *args, sampling=None, **options):
+        return getattr(ReferenceRenderer(), method)(volume, tf, camera, *args,
+                                                    sampling=sampling, **options)
+
+    call.__name__ = call.__qualname__ = impl.__name__
+    call.__module__ = __name__
+    doc = impl.__doc__ or ""
+    first, _, rest = doc.partition("\n")
+    call.__doc__ = first + "\n" + _NOTE + rest
+    return call
+
+
+visibility_histogram = _through_backend(_forward_module.visibility_histogram,
+                                        "visibility_histogram")
+render = _through_backend(_forward_module.render, "render")
+transmittance = _through_backend(_forward_module.transmittance, "transmittance")
+visibility_gradient = _through_backend(_adjoint_module.visibility_gradient,
+                                       "visibility_gradient")
+visibility_histogram_2d = _through_backend(_twod_module.visibility_histogram_2d,
+                                           "visibility_histogram_2d")
+visibility_gradient_2d = _through_backend(_twod_module.visibility_gradient_2d,
+                                          "visibility_gradient_2d")
+render_2d = _through_backend(_twod_module.render_2d, "render_2d")

@@ -4,30 +4,36 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..backend import BackendBase, Capabilities
 from ..sampling import check_skip_threshold
+from ..validation import INTEGRATIONS, check_filtering
 from .adjoint import visibility_gradient
 from .forward import DESCRIPTION, render, transmittance, visibility_histogram
 from .twod import render_2d, visibility_gradient_2d, visibility_histogram_2d
 
-__all__ = ["ReferenceRenderer"]
+__all__ = ["ReferenceRenderer", "REFERENCE_METHODS"]
 
-_REFERENCE_METHODS = ("auto", "reference")
+#: The histogram methods of the reference (``"auto"`` is ``"reference"``).
+REFERENCE_METHODS = ("auto", "reference")
+_REFERENCE_METHODS = REFERENCE_METHODS
 _FILTERINGS = ("shader", "texture")
 
 
-def _check_method(method, name="method"):
-    if method is None or (isinstance(method, str) and method in _REFERENCE_METHODS):
+def _check_method(method, name="histogram_method"):
+    if method is None or (isinstance(method, str) and method in REFERENCE_METHODS):
         return "reference"
     raise ValueError(f"{name} must be 'auto' or 'reference' on the reference backend (it has "
                      f"only method='reference'), got {method!r}")
 
 
-class ReferenceRenderer:
+class ReferenceRenderer(BackendBase):
     """The float64 reference as a backend object, interchangeable with :class:`vdtf.Renderer`.
 
-    Its methods take the same arguments and keywords as the GPU renderer's and return what the
-    module functions of :mod:`vdtf.reference` return for the same call, bit for bit; so an
-    energy, an optimizer or an editor can be handed either object.
+    Its methods (:class:`vdtf.backend.BackendBase`'s) take the same arguments as the GPU
+    renderer's: ``sampling=`` and the fields of :class:`vdtf.Sampling` as keywords, a 1D or a
+    2D transfer function. With a fixed plan they return what the functions of the modules of
+    :mod:`vdtf.reference` compute for the same call, bit for bit; so an energy, an optimizer
+    or an editor can be handed either object.
 
     Parameters
     ----------
@@ -42,14 +48,16 @@ class ReferenceRenderer:
     dtype : numpy.dtype
         float64: the precision of its arithmetic and images (finite-difference steps can be
         sized by it).
+    capabilities : vdtf.backend.Capabilities
 
     Notes
     -----
     It holds no resources: :meth:`release` only marks it released (later calls raise
     ``RuntimeError``, as on a released :class:`vdtf.Renderer`), and it is a context manager.
-    The GPU-only choices are accepted so that calls can be swapped: ``method`` may be
-    ``"auto"`` or ``"reference"``, ``filtering`` ``"shader"`` or ``"texture"`` (the reference
-    always interpolates exactly).
+    The GPU-only choices are accepted so that calls can be swapped: ``histogram_method`` (or
+    ``method``) may be ``"auto"`` or ``"reference"``, ``filtering`` ``"shader"`` or
+    ``"texture"`` (the reference always interpolates exactly), ``skip_threshold`` is checked
+    and never skips (it is the exact result that skipping is measured against).
 
     Examples
     --------
@@ -65,6 +73,12 @@ class ReferenceRenderer:
 
     description = DESCRIPTION
     dtype = np.dtype(np.float64)
+    capabilities = Capabilities(name="reference", histogram_methods=REFERENCE_METHODS,
+                                render_methods=REFERENCE_METHODS,
+                                integrations=INTEGRATIONS, integrations_2d=("sampled",),
+                                region=True, gradient=True, auto_slices=True,
+                                precision="float64", shading=True, filtering=_FILTERINGS,
+                                piece_methods=REFERENCE_METHODS)
 
     def __init__(self, size=None):
         from ..camera import Camera
@@ -86,101 +100,57 @@ class ReferenceRenderer:
     def __repr__(self):
         return f"ReferenceRenderer({'released' if self._released else 'numpy float64'})"
 
-    def _camera(self, camera):
+    def _check_alive(self):
         if self._released:
             raise RuntimeError("this ReferenceRenderer has been released; create a new one")
-        if self.size is None:
-            return camera
-        from ..camera import Camera
-
-        if not isinstance(camera, Camera):
-            raise TypeError(f"camera must be a vdtf.Camera, got {type(camera).__name__}")
-        return camera.with_size(self.size)
 
     def auto_method(self):
         """The histogram method ``"auto"`` runs here: always ``"reference"``."""
         return "reference"
 
-    def visibility_histogram(self, volume, tf, camera, *, bins=256, slices=256,
-                             interpolation="linear", opacity_unit=None, method="auto",
-                             region=None, integration="sampled", substeps=1,
-                             skip_threshold=0.0):
-        """:func:`vdtf.reference.visibility_histogram`; ``method`` ``"auto"`` or
-        ``"reference"``; ``skip_threshold`` is accepted and checked (the reference never skips:
-        it is the exact result that skipping is measured against)."""
-        camera = self._camera(camera)
-        _check_method(method)
-        check_skip_threshold(skip_threshold)
-        return visibility_histogram(volume, tf, camera, bins=bins, slices=slices,
-                                    interpolation=interpolation, opacity_unit=opacity_unit,
-                                    region=region, integration=integration, substeps=substeps)
+    # ---- the hooks of BackendBase (a fixed plan ``s``, the camera at its final size) --------
 
-    def render(self, volume, tf, camera, *, slices=256, colormap=None, bins=256,
-               interpolation="linear", opacity_unit=None, background=None, shading=False,
-               min_transmittance=1e-6, filtering="shader", method="auto",
-               integration="sampled", substeps=1, skip_threshold=0.0):
-        """:func:`vdtf.reference.render` (float64 ``(H, W, 4)``); ``filtering``, ``method`` and
-        ``skip_threshold`` as :meth:`vdtf.Renderer.render` accepts them, the interpolation
-        always exact and nothing skipped."""
-        camera = self._camera(camera)
-        _check_method(method)
-        check_skip_threshold(skip_threshold)
-        if not isinstance(filtering, str) or filtering not in _FILTERINGS:
-            raise ValueError(f"filtering must be one of {_FILTERINGS}, got {filtering!r}")
-        return render(volume, tf, camera, slices=slices, colormap=colormap, bins=bins,
-                      interpolation=interpolation, opacity_unit=opacity_unit,
-                      background=background, shading=shading,
-                      min_transmittance=min_transmittance, integration=integration,
-                      substeps=substeps)
+    @staticmethod
+    def _fields(s, tf, region=True):
+        kw = dict(bins=s.bins_for(tf), slices=s.slices, interpolation=s.interpolation,
+                  opacity_unit=s.opacity_unit)
+        if region:
+            kw["region"] = s.region
+        if not s.is_2d(tf):
+            kw.update(integration=s.integration, substeps=s.substeps)
+        elif s.integration != "sampled":
+            raise ValueError(f"integration={s.integration!r} is not available for 2D bins "
+                             f"{s.bins_for(tf)} on the reference (it has 'sampled')")
+        return kw
 
-    def transmittance(self, volume, tf, camera, *, slices=256, bins=256,
-                      interpolation="linear", opacity_unit=None, integration="sampled",
-                      substeps=1, skip_threshold=0.0):
-        """:func:`vdtf.reference.transmittance` (float64 ``(H, W)``)."""
-        camera = self._camera(camera)
-        check_skip_threshold(skip_threshold)
-        return transmittance(volume, tf, camera, slices=slices, bins=bins,
-                             interpolation=interpolation, opacity_unit=opacity_unit,
-                             integration=integration, substeps=substeps)
+    def _histogram(self, volume, tf, camera, s):
+        self._check_alive()
+        _check_method(s.histogram_method)
+        check_skip_threshold(s.skip_threshold)
+        fn = visibility_histogram_2d if s.is_2d(tf) else visibility_histogram
+        return fn(volume, tf, camera, **self._fields(s, tf))
 
-    def visibility_gradient(self, volume, tf, camera, importance, *, normalized=True, bins=256,
-                            slices=256, interpolation="linear", opacity_unit=None,
-                            region=None, integration="sampled", substeps=1):
-        """:func:`vdtf.reference.visibility_gradient`."""
-        camera = self._camera(camera)
-        return visibility_gradient(volume, tf, camera, importance, normalized=normalized,
-                                   bins=bins, slices=slices, interpolation=interpolation,
-                                   opacity_unit=opacity_unit, region=region,
-                                   integration=integration, substeps=substeps)
+    def _gradient(self, volume, tf, camera, importance, s, normalized):
+        self._check_alive()
+        fn = visibility_gradient_2d if s.is_2d(tf) else visibility_gradient
+        return fn(volume, tf, camera, importance, normalized=normalized, **self._fields(s, tf))
 
-    def visibility_histogram_2d(self, volume, tf, camera, *, bins=(256, 64), slices=256,
-                                interpolation="linear", opacity_unit=None, method="auto",
-                                region=None):
-        """:func:`vdtf.reference.visibility_histogram_2d`; ``method`` ``"auto"`` or
-        ``"reference"``."""
-        camera = self._camera(camera)
-        _check_method(method)
-        return visibility_histogram_2d(volume, tf, camera, bins=bins, slices=slices,
-                                       interpolation=interpolation, opacity_unit=opacity_unit,
-                                       region=region)
+    def _render(self, volume, tf, camera, s, *, colormap, background, shading, filtering,
+                method):
+        self._check_alive()
+        _check_method(method, "method")
+        check_skip_threshold(s.skip_threshold)
+        check_filtering(filtering)
+        fn = render_2d if s.is_2d(tf) else render
+        return fn(volume, tf, camera, colormap=colormap, background=background,
+                  shading=shading, min_transmittance=s.min_transmittance,
+                  **self._fields(s, tf, region=False))
 
+    def _transmittance(self, volume, tf, camera, s):
+        self._check_alive()
+        check_skip_threshold(s.skip_threshold)
+        if s.is_2d(tf):
+            from .twod import transmittance_2d
 
-    def visibility_gradient_2d(self, volume, tf, camera, importance, *, normalized=True,
-                               bins=(256, 64), slices=256, interpolation="linear",
-                               opacity_unit=None, region=None):
-        """:func:`vdtf.reference.visibility_gradient_2d`."""
-        camera = self._camera(camera)
-        return visibility_gradient_2d(volume, tf, camera, importance, normalized=normalized,
-                                      bins=bins, slices=slices, interpolation=interpolation,
-                                      opacity_unit=opacity_unit, region=region)
-
-
-    def render_2d(self, volume, tf, camera, *, bins=(256, 64), slices=256, colormap=None,
-                 interpolation="linear", opacity_unit=None, background=None,
-                 min_transmittance=1e-6, method="auto"):
-        """:func:`vdtf.reference.render_2d`; ``method`` ``"auto"`` or ``"reference"``."""
-        camera = self._camera(camera)
-        _check_method(method)
-        return render_2d(volume, tf, camera, bins=bins, slices=slices, colormap=colormap,
-                         interpolation=interpolation, opacity_unit=opacity_unit,
-                         background=background, min_transmittance=min_transmittance)
+            return transmittance_2d(volume, tf, camera, **self._fields(s, tf, region=False))
+        return transmittance(volume, tf, camera, **self._fields(s, tf, region=False))

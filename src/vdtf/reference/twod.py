@@ -13,6 +13,7 @@ from ..sampling import (check_background, check_flag, check_min_transmittance, i
 from .adjoint import _adjoint_sweep
 from .forward import DESCRIPTION, _pixels, visibility_histogram  # noqa: F401 (the doctest's)
 from .geometry import _interpolate, samples
+from .shading import gradient_field, shading_factor
 
 __all__ = ["visibility_histogram_2d", "visibility_gradient_2d", "render_2d", "samples_2d",
            "gradient_bins"]
@@ -39,17 +40,20 @@ def gradient_bins(volume, c, interpolation, bins_g, field=None):
     return np.minimum(np.floor(x).astype(np.int64), bins_g - 1)
 
 
-def samples_2d(volume, plan, bins, interpolation="linear", *, pixels=None):
+def samples_2d(volume, plan, bins, interpolation="linear", *, pixels=None, geometry=False):
     """:func:`samples` with each sample's flat 2D bin ``b·Ng + c`` (value bin ``b``, gradient
-    bin ``c``, :func:`gradient_bins`) in place of its value bin; ``bins = (Nv, Ng)``."""
+    bin ``c``, :func:`gradient_bins`) in place of its value bin; ``bins = (Nv, Ng)``. With
+    ``geometry`` each item also holds the samples' voxel coordinates and ray directions (as
+    :func:`samples`)."""
     nv, ng = bins
     gn = volume.normalize_gradient()
-    for pix, b, r, c, _ in samples(volume, plan, nv, interpolation, geometry=True,
+    for pix, b, r, c, d in samples(volume, plan, nv, interpolation, geometry=True,
                                    pixels=pixels):
         if pix.size == 0:
-            yield pix, b, r
+            yield (pix, b, r, c, d) if geometry else (pix, b, r)
             continue
-        yield pix, b * ng + gradient_bins(volume, c, interpolation, ng, gn), r
+        b2 = b * ng + gradient_bins(volume, c, interpolation, ng, gn)
+        yield (pix, b2, r, c, d) if geometry else (pix, b2, r)
 
 
 def _setup_2d(volume, tf, camera, bins, slices, interpolation, opacity_unit, region=None):
@@ -67,7 +71,8 @@ def _setup_2d(volume, tf, camera, bins, slices, interpolation, opacity_unit, reg
     return (nv, ng), replace(prep, bins_2d=(nv, ng))
 
 
-def _forward_2d(volume, prep, bins2d, weights=None, colours=None, min_transmittance=0.0):
+def _forward_2d(volume, prep, bins2d, weights=None, colours=None, min_transmittance=0.0,
+                shading=False):
     plan = prep.plan
     w, h = plan.camera.size
     T = np.ones(w * h)
@@ -78,10 +83,14 @@ def _forward_2d(volume, prep, bins2d, weights=None, colours=None, min_transmitta
     vh = np.zeros(n)
     count = 0
     ext = prep.extinction
-    for pix, b, r in samples_2d(volume, plan, bins2d, prep.interpolation, pixels=_pixels(prep)):
+    grad = gradient_field(volume) if shading else None
+    for item in samples_2d(volume, plan, bins2d, prep.interpolation, pixels=_pixels(prep),
+                           geometry=shading):
+        pix, b, r = item[:3]
         if min_transmittance > 0.0 and pix.size:
             go = T[pix] > min_transmittance  # early ray termination (image passes only)
-            pix, b, r = pix[go], b[go], r[go]
+            item = tuple(x[go] for x in item)
+            pix, b, r = item[:3]
         if pix.size == 0:
             continue
         count += pix.size
@@ -93,6 +102,9 @@ def _forward_2d(volume, prep, bins2d, weights=None, colours=None, min_transmitta
         if lw is not None:
             lw[pix] += weights[b] * c
         if rgb is not None:
+            if shading:  # the headlight factor of the 1D image pass, on the colour only
+                c = c * shading_factor(_interpolate(volume, item[3], prep.interpolation, grad),
+                                       -item[4])
             rgb[pix] += c[:, None] * colours[b]
     if colours is not None:
         return vh, alpha, rgb, count
@@ -100,7 +112,8 @@ def _forward_2d(volume, prep, bins2d, weights=None, colours=None, min_transmitta
 
 
 def render_2d(volume, tf, camera, *, bins=(256, 64), slices=256, colormap=None,
-              interpolation="linear", opacity_unit=None, background=None, min_transmittance=1e-6):
+              interpolation="linear", opacity_unit=None, background=None, min_transmittance=1e-6,
+              shading=False):
     """Render ``volume`` under a 2D transfer function; float64 ``(H, W, 4)`` premultiplied RGBA,
     row 0 at the top.
 
@@ -109,6 +122,7 @@ def render_2d(volume, tf, camera, *, bins=(256, 64), slices=256, colormap=None,
     :func:`visibility_histogram_2d` with ``min_transmittance=0``) and ``rgb = Σ_k c_k·C[b_k]``
     with ``C`` the transfer function's colour over the value axis
     (:meth:`vdtf.transfer2d.TransferFunction2D.colors`; ``colormap`` overrides it).
+    ``shading`` scales each sample's colour by :func:`shading_factor` as in :func:`render`.
     """
     from ..transfer import colormap_table
 
@@ -117,7 +131,8 @@ def render_2d(volume, tf, camera, *, bins=(256, 64), slices=256, colormap=None,
     cmap = resolve_colormap(colormap, tf)
     colours = np.repeat(colormap_table(cmap, nv)[:, None, :], ng, axis=1).reshape(nv * ng, 3)
     stop = check_min_transmittance(min_transmittance)
-    _, alpha, rgb, _ = _forward_2d(volume, prep, bins2d, colours=colours, min_transmittance=stop)
+    _, alpha, rgb, _ = _forward_2d(volume, prep, bins2d, colours=colours, min_transmittance=stop,
+                                   shading=check_flag(shading, "shading"))
     w, h = prep.plan.camera.size
     img = np.concatenate([rgb, alpha[:, None]], axis=1).reshape(h, w, 4)
     if background is not None:
@@ -223,3 +238,16 @@ def visibility_gradient_2d(volume, tf, camera, importance, *, normalized=True, b
                           prep.plan.camera.size, n)
     return VisibilityGradient(hist, aw.value, grad.reshape(bins2d), normalized,
                               {"visible": aw.visible, "importance_mean": aw.value})
+
+
+def transmittance_2d(volume, tf, camera, *, bins=(256, 64), slices=256, interpolation="linear",
+                     opacity_unit=None):
+    """The final transmittance of every pixel under a 2D transfer function, float64
+    ``(H, W)``: ``1 − alpha`` of :func:`render_2d` with ``min_transmittance=0``."""
+    bins2d, prep = _setup_2d(volume, tf, camera, bins, slices, interpolation, opacity_unit)
+    _, alpha, _, _ = _forward_2d(volume, prep, bins2d)
+    w, h = prep.plan.camera.size
+    return (1.0 - alpha).reshape(h, w)
+
+
+__all__ += ["transmittance_2d"]
