@@ -104,11 +104,11 @@ def test_add_and_remove_gaussians(editor):
 
 
 def test_hold_batches_redraws(editor, monkeypatch):
-    import vdtf.widgets as widgets
+    import vdtf.widgets.model as model    # the editor's state renders there
 
     calls = []
-    real = widgets._render
-    monkeypatch.setattr(widgets, "_render", lambda *a, **k: (calls.append(1), real(*a, **k))[1])
+    real = model._render
+    monkeypatch.setattr(model, "_render", lambda *a, **k: (calls.append(1), real(*a, **k))[1])
     with editor.hold():
         editor.sliders[0]["amplitude"].value = 0.5
         editor.sliders[1]["amplitude"].value = 0.5
@@ -418,10 +418,123 @@ def test_region_image_javascript_ships_in_the_wheel(tmp_path):
     check = ("import sys; sys.path.insert(0, sys.argv[1]); "
              "from importlib.resources import files; import vdtf.widgets as w; "
              "f = files('vdtf.widgets').joinpath('static', 'region_image.js'); "
-             "print(w.__file__); print(f.read_text(encoding='utf-8') == w._REGION_ESM)")
+             "print(w.__file__); print(f.read_text(encoding='utf-8') == w.RegionImage._esm)")
     out = subprocess.run([sys.executable, "-c", check, str(target)], check=True,
                          capture_output=True, text=True, cwd=tmp_path, env=env)
     file, same = out.stdout.split()
     assert file.startswith(str(target)) and same == "True"
     assert (target / "vdtf" / "widgets" / "static" / "region_image.js").read_text(
         encoding="utf-8") == _region_esm_text()
+
+
+# ------------------------------------------------------------------------- model and view
+def test_public_names_are_importable_as_before():
+    # vdtf.widgets was one module; its names are still there, and the same objects as in
+    # the modules they now live in
+    import vdtf.widgets as widgets
+    from vdtf.widgets import (AMPLITUDE_RANGE, MEAN_RANGE, PARAMS, PARAMS_2D,  # noqa: F401
+                              REGION_COLOR, STAGE_COLOR, WIDTH_LOG_RANGE, RegionImage,
+                              TransferFunction2DEditor, open_renderer)
+    from vdtf.widgets import model, region, view
+
+    assert widgets.__all__ == ["TransferFunctionEditor", "RegionImage", "open_renderer",
+                               "TransferFunction2DEditor"]
+    assert widgets.TransferFunctionEditor is view.TransferFunctionEditor is TransferFunctionEditor
+    assert widgets.TransferFunction2DEditor is view.TransferFunction2DEditor
+    assert widgets.RegionImage is region.RegionImage
+    assert widgets.open_renderer is vdtf.backend.open_renderer
+    assert PARAMS == ("mean", "width", "amplitude") and PARAMS is model.PARAMS
+    assert PARAMS_2D == ("mean_value", "mean_gradient", "width_value", "width_gradient",
+                         "amplitude")
+    assert (MEAN_RANGE, AMPLITUDE_RANGE, WIDTH_LOG_RANGE) == \
+        ((-0.2, 1.2, 0.002), (0.0, 1.0, 0.001), (-4.0, 0.0, 0.01))
+    assert (STAGE_COLOR, REGION_COLOR) == ("#101014", "#111111")
+    assert vdtf.widgets.TransferFunctionEditor is TransferFunctionEditor   # lazy attribute
+
+
+def test_the_model_needs_no_widgets():
+    # the state and what is computed from it (vdtf.widgets.model) work where ipywidgets and
+    # anywidget cannot be imported; only the editors ask for them
+    import subprocess
+    import sys
+
+    code = "\n".join([
+        "import sys",
+        "sys.modules['ipywidgets'] = sys.modules['anywidget'] = None     # not importable",
+        "import vdtf",
+        "from vdtf.widgets import RegionImage, TransferFunctionEditor",
+        "from vdtf.widgets.model import EditorModel",
+        "vol = vdtf.datasets.box((8, 8, 8), value=1.0, margin=2)",
+        "m = EditorModel(vol, renderer='reference', size=(8, 8), bins=16, slices=8)",
+        "m.compute()",
+        "print(RegionImage, m.vh.bins, m.image.shape)",
+        "try:",
+        "    TransferFunctionEditor(vol, renderer='reference', size=(8, 8), bins=16, slices=8)",
+        "except ImportError as exc:",
+        "    print('ImportError', 'vdtf[widgets]' in str(exc))",
+    ])
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                         text=True)
+    assert out.stdout.split() == ["None", "16", "(8,", "8,", "4)", "ImportError", "True"]
+
+
+def test_the_editor_draws_what_its_model_holds(editor, vol):
+    from vdtf.widgets.model import EditorModel
+
+    m = editor.model
+    assert isinstance(m, EditorModel)
+    assert editor.vh is m.vh and editor.image is m.image and editor.shares is m.shares
+    assert editor.tf is m.tf and editor.target is m.target and editor.camera is m.camera
+    assert editor.renderer is m.renderer and (editor.bins, editor.slices) == (32, 24)
+    editor.sliders[0]["amplitude"].value = 0.4           # a slider changes the model
+    editor.betas[2].value = 0.25
+    editor.integration.value = "preintegrated"
+    assert m.tf.amplitudes[0] == 0.4 and m.target is m.tf
+    assert m.weights == editor.weights == (0.5, 0.5, 0.25)
+    assert m.sampling == {"bins": 32, "slices": 24, "integration": "preintegrated"}
+    # the model alone, in the same state, computes what the editor shows
+    alone = EditorModel(vol, editor.camera, editor.tf, "reference",
+                        integration="preintegrated", **KW)
+    try:
+        parts = alone.compute()
+        assert set(parts) == {"render", "histogram", "region"}
+        np.testing.assert_array_equal(alone.vh.values, editor.vh.values)
+        np.testing.assert_array_equal(np.array(alone.image), np.array(editor.image))
+        np.testing.assert_allclose(alone.shares, editor.shares)
+    finally:
+        alone.close()
+
+
+def test_model_state_and_refusals(vol):
+    from vdtf.widgets.model import EditorModel
+
+    m = EditorModel(vol, tf=tf0(), renderer="reference", **KW)
+    try:
+        assert m.vh is None and m.image is None and m.shares.tolist() == [0.0, 0.0]
+        m.set_view(100, -10)
+        assert (m.camera.azimuth, m.camera.elevation, m.camera.size) == (100.0, -10.0, (32, 32))
+        m.add_component(0.7, 0.05, 0.3)
+        assert m.tf.n_components == 3 and m.target is m.tf and len(m.shares) == 3
+        m.remove_component(0)
+        m.remove_component(0)
+        with pytest.raises(ValueError, match="at least one Gaussian"):
+            m.remove_component(0)
+        with pytest.raises(ValueError):
+            m.set_parameter(0, "width", -1.0)                # refused: the TF stays
+        assert m.tf.n_components == 1 and m.tf.sigmas[0] == 0.05
+        with pytest.raises(TypeError, match="GaussianMixture"):
+            m.set_tf(vdtf.Box(0.2, 0.4), target=True)
+        with pytest.raises(ValueError, match="3 numbers"):
+            m.weights = (1.0, 2.0)
+        m.region = (0, 0, 16, 32)
+        parts = m.compute()
+        assert parts["region"] > 0 and m.region_vh is not None
+        np.testing.assert_allclose(m.region_vh.values, vdtf.reference.visibility_histogram(
+            vol, m.tf, m.camera, bins=32, slices=24, region=(0, 0, 16, 32)).values)
+        with pytest.raises(ValueError):
+            m.region = (0, 0, 40, 5)
+        assert m.region == (0, 0, 16, 32)
+    finally:
+        m.close()
+        m.close()                                          # idempotent
+    assert m.renderer is None

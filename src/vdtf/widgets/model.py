@@ -1,0 +1,542 @@
+"""The editors' state and what they compute, without a widget (the model of :mod:`vdtf.widgets`).
+
+:class:`EditorModel` holds what :class:`~vdtf.widgets.TransferFunctionEditor` edits: the transfer
+function, the user's target opacity ``O`` (paper eq. 5), the screen region, the camera, the β
+weights and the sampling. It computes what the editor shows (the image, the visibility
+histogram of the whole image and of the region, each bell's share of the visibility) and runs
+:func:`vdtf.optimize` and :func:`vdtf.explore` from that state. :class:`Editor2DModel` does the
+same for :class:`~vdtf.widgets.TransferFunction2DEditor`.
+
+Neither imports ``ipywidgets``: a script or a test can drive them alone, and the editors
+(:mod:`vdtf.widgets.view`) only turn widget events into their calls and draw their results.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .. import plot as _plot
+from ..backend import open_renderer
+from ..backend import render as _render
+from ..backend import visibility_histogram as _histogram
+from ..camera import Camera
+from ..transfer import GaussianMixture
+from ..validation import check_color
+from ..volume import Volume
+
+__all__ = ["EditorModel", "Editor2DModel", "PARAMS", "PARAMS_2D"]
+
+#: The parameters of a 1D bell, in the order of θ = (μ, σ, a) (the editor's slider keys).
+PARAMS = ("mean", "width", "amplitude")
+#: The prefixes of :attr:`vdtf.GaussianMixture.param_names` for each key of :data:`PARAMS`.
+_NAMES = {"mean": "mean", "width": "sigma", "amplitude": "amplitude"}
+#: The parameters of a 2D bell, in the order of its θ: its centre on the value and the gradient
+#: axes, its widths on both, and its peak.
+PARAMS_2D = ("mean_value", "mean_gradient", "width_value", "width_gradient", "amplitude")
+
+
+class _Model:
+    """What both models hold alike: the volume, the image size, the colours, the camera, the β
+    weights and the backend, which :meth:`close` releases when the model created it."""
+
+    def _setup(self, volume, camera, size, colormap, background, weights):
+        """Check and keep the arguments both models take alike (the camera defaults to
+        ``Camera.orbit(30, 20)``; the image size replaces the camera's)."""
+        if not isinstance(volume, Volume):
+            raise TypeError(f"volume must be a vdtf.Volume, got {type(volume).__name__}")
+        if camera is None:
+            camera = Camera.orbit(30, 20, size=size)
+        elif not isinstance(camera, Camera):
+            raise TypeError(f"camera must be a vdtf.Camera or None, got {type(camera).__name__}")
+        self.weights = weights
+        self.volume = volume
+        self.size = tuple(int(s) for s in size)
+        self.colormap = colormap
+        self.background = check_color(background, "background")
+        self._camera = camera.with_size(self.size)
+
+    def _open(self, renderer):
+        self._renderer, self._owns_renderer, self.backend = open_renderer(renderer)
+        self.closed = False
+
+    @property
+    def camera(self) -> Camera:
+        """The current camera (its size is the image's)."""
+        return self._camera
+
+    @property
+    def weights(self) -> tuple:
+        """The optimizer's ``(β1, β2, β3)`` (paper eq. 8), 3 floats."""
+        return self._weights
+
+    @weights.setter
+    def weights(self, weights):
+        weights = tuple(float(b) for b in weights)
+        if len(weights) != 3:
+            raise ValueError(f"weights must be 3 numbers (β1, β2, β3), got {weights!r}")
+        self._weights = weights
+
+    @property
+    def renderer(self):
+        """The backend in use (:class:`vdtf.Renderer` or :class:`vdtf.ReferenceRenderer`);
+        ``None`` once :meth:`close` has run."""
+        return self._renderer
+
+    def close(self):
+        """Release the backend if this model created it. Idempotent."""
+        if self.closed:
+            return
+        self.closed = True
+        if self._owns_renderer and self._renderer is not None:
+            self._renderer.release()
+        self._renderer = None
+
+
+class EditorModel(_Model):
+    """The state of the 1D transfer-function editor and what it computes, without widgets.
+
+    Parameters
+    ----------
+    volume : Volume
+    camera : Camera, optional
+        The starting view; default ``Camera.orbit(30, 20)``. Its size is replaced by ``size``.
+    tf : GaussianMixture, optional
+        The starting transfer function; default :func:`vdtf.presets.default_tf` for the volume.
+        It is also the target opacity ``O`` (paper eq. 5).
+    renderer : None, "auto", "gpu", "reference" or Renderer, optional
+        As :func:`vdtf.backend.open_renderer` resolves it; a renderer created here is released
+        by :meth:`close`.
+    bins : int, optional
+        Histogram bins (and TF table size).
+    slices : int, optional
+        View-aligned slices.
+    size : (int, int), optional
+        Image size ``(width, height)`` in pixels.
+    colormap : str or array_like, optional
+        Colour map of the image.
+    background : colour, optional
+        Behind the image.
+    weights : sequence of 3 float, optional
+        ``(β1, β2, β3)`` of the optimizer.
+    region : (x0, y0, x1, y1), bool array (H, W) or None, optional
+        See :attr:`region`.
+    shading : bool, optional
+        Headlight shading of the image (:attr:`shading`).
+    integration : {"sampled", "preintegrated", "quadratic"}, optional
+        How every pass and the optimizer integrate along the rays.
+
+    Attributes
+    ----------
+    volume : Volume
+    size : (int, int)
+    colormap, background
+        Of the image.
+    bins, slices : int
+        The sampling of every pass.
+    integration : str
+        ``"sampled"``, ``"preintegrated"`` or ``"quadratic"``.
+    shading : bool
+        Whether :meth:`compute` shades the image (the VH does not depend on it).
+    backend : str
+        The backend's description (``"gpu: ..."`` or ``"reference (numpy)"``).
+    vh : VisibilityHistogram or None
+        The whole image's VH after :meth:`compute`.
+    region_vh : VisibilityHistogram or None
+        The VH of :attr:`region`, or ``None`` without a region.
+    image : vdtf.plot.Image or None
+        The image after :meth:`compute`.
+    shares : numpy.ndarray
+        Each bell's share of the visibility (zeros until :meth:`compute` runs, and again when
+        the number of bells changes).
+    last_result : OptimizeResult or ExploreResult or None
+        What :meth:`optimize` or :meth:`explore` returned last.
+
+    Examples
+    --------
+    >>> import vdtf
+    >>> from vdtf.widgets.model import EditorModel
+    >>> vol = vdtf.datasets.box((12, 12, 12), value=1.0, margin=2)
+    >>> m = EditorModel(vol, tf=vdtf.GaussianMixture([0.9], [0.1], [0.3]),
+    ...                 renderer="reference", size=(24, 24), bins=32, slices=24)
+    >>> sorted(m.compute())
+    ['histogram', 'region', 'render']
+    >>> before = m.vh.total
+    >>> m.set_parameter(0, "amplitude", 0.9)
+    >>> m.target == m.tf
+    True
+    >>> _ = m.compute()
+    >>> bool(m.vh.total > before)
+    True
+    >>> m.close()
+    """
+
+    def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=128, slices=128,
+                 size=(256, 256), colormap=None, background=_plot.DEFAULT_BACKGROUND,
+                 weights=(0.5, 0.5, 1.0), region=None, shading=False,
+                 integration="sampled"):
+        from ..sampling import check_flag, check_integration
+        from ..validation import check_bins, check_slices
+
+        self._setup(volume, camera, size, colormap, background, weights)
+        if tf is None:
+            from ..presets import default_tf
+
+            tf = default_tf(volume)
+        if not isinstance(tf, GaussianMixture):
+            raise TypeError(f"tf must be a vdtf.GaussianMixture (the editor has one slider row "
+                            f"per Gaussian), got {type(tf).__name__}")
+        self.bins = check_bins(bins)
+        self.slices = check_slices(slices)
+        self._tf = tf
+        self._target = tf
+        self.shading = check_flag(shading, "shading")
+        self.integration = check_integration(integration)
+        self._region = None
+        self._region = self._check_region(region)      # before a renderer is opened
+        self._open(renderer)
+        self.vh = None
+        self.region_vh = None
+        self.image = None
+        self.shares = np.zeros(tf.n_components)
+        self.last_result = None
+
+    # ------------------------------------------------------------------ state
+    @property
+    def tf(self) -> GaussianMixture:
+        """The current transfer function (set it with :meth:`set_tf`)."""
+        return self._tf
+
+    def set_tf(self, tf, *, target):
+        """Make ``tf`` the current transfer function; ``target=True`` makes it ``O`` too (a
+        change by hand). A new number of bells resets :attr:`shares` to zeros."""
+        if not isinstance(tf, GaussianMixture):
+            raise TypeError(f"tf must be a vdtf.GaussianMixture, got {type(tf).__name__}")
+        if tf.n_components != len(self.shares):
+            self.shares = np.zeros(tf.n_components)
+        self._tf = tf
+        if target:
+            self._target = tf
+
+    @property
+    def target(self) -> GaussianMixture:
+        """The user's opacity ``O`` (paper eq. 5): the TF as last set by hand."""
+        return self._target
+
+    @target.setter
+    def target(self, tf):
+        if not isinstance(tf, GaussianMixture):
+            raise TypeError(f"target must be a vdtf.GaussianMixture, got {type(tf).__name__}")
+        self._target = tf
+
+    @property
+    def region(self):
+        """The screen region whose VH :meth:`compute` measures too, or ``None``.
+
+        A pixel rectangle ``(x0, y0, x1, y1)`` (columns ``x0 <= x < x1``, rows
+        ``y0 <= y < y1``, row 0 at the top, inside the image, not empty) or a boolean
+        ``(H, W)`` mask (kept as a read-only copy), checked by
+        :func:`vdtf.sampling.check_region`.
+        """
+        return self._region
+
+    @region.setter
+    def region(self, region):
+        self._region = self._check_region(region)
+
+    def _check_region(self, region):
+        from ..sampling import check_region
+
+        checked = check_region(region, self.size)
+        if checked is None:
+            return None
+        if isinstance(region, np.ndarray) and region.dtype == np.bool_:
+            mask = region.copy()
+            mask.setflags(write=False)
+            return mask
+        return tuple(int(v) for v in checked.box)
+
+    @property
+    def sampling(self) -> dict:
+        """The sampling keywords of every pass: ``bins``, ``slices`` and ``integration``."""
+        return dict(bins=self.bins, slices=self.slices, integration=self.integration)
+
+    def set_view(self, azimuth, elevation):
+        """Orbit the camera to ``azimuth``/``elevation`` (degrees), keeping its projection,
+        field of view, distance and size."""
+        c = self._camera
+        self._camera = Camera.orbit(float(azimuth), float(elevation), distance=c.distance,
+                                    projection=c.projection, fov=c.fov, size=self.size,
+                                    height=c.height)
+
+    def set_parameter(self, i, key, value):
+        """Set parameter ``key`` (one of :data:`PARAMS`) of bell ``i`` to ``value``: a change
+        by hand, so the new TF is ``O`` too. Raises ``ValueError`` for a value the mixture
+        refuses (the TF stays)."""
+        theta = self._tf.params
+        theta[3 * i + PARAMS.index(key)] = float(value)
+        self.set_tf(self._tf.with_params(theta), target=True)
+
+    def add_component(self, mean=0.5, sigma=0.05, amplitude=0.2):
+        """Append a bell (a change by hand)."""
+        self.set_tf(self._tf.add_component(mean, sigma, amplitude), target=True)
+
+    def remove_component(self, i):
+        """Remove bell ``i`` (a change by hand); ``ValueError`` for the last one left."""
+        if self._tf.n_components == 1:
+            raise ValueError("a mixture needs at least one Gaussian; add another one first")
+        self.set_tf(self._tf.remove_component(i), target=True)
+
+    def reset(self):
+        """Go back to the target opacity ``O``."""
+        self.set_tf(self._target, target=False)
+
+    # ------------------------------------------------------------------ computing
+    def compute(self):
+        """Render the image and measure the VH (and the region's) for the current state.
+
+        Sets :attr:`image`, :attr:`vh`, :attr:`region_vh` and :attr:`shares`. With a region,
+        :attr:`vh` is the sum of the region's VH and the VH of the rest of the image: the VHs
+        of a partition of the image add up to the whole image's (to rounding; paper eq. 4 sums
+        over pixels), so a region costs no extra pass.
+
+        Returns
+        -------
+        dict
+            Seconds taken by its parts: ``render``, ``histogram`` (the whole image's, or the
+            rest's with a region) and ``region`` (0 without a region).
+        """
+        t0 = time.perf_counter()
+        kw = self.sampling
+        extra = {"shading": True} if self.shading else {}
+        img = _render(self._renderer, self.volume, self._tf, self._camera,
+                      colormap=self.colormap, **kw, **extra)
+        t1 = time.perf_counter()
+        if self._region is None:
+            vh = _histogram(self._renderer, self.volume, self._tf, self._camera, **kw)
+            t2 = time.perf_counter()
+            self.region_vh = None
+            t3 = time.perf_counter()
+        else:
+            self.region_vh = self._region_histogram()
+            t_region = time.perf_counter()
+            vh = self._whole_from(self.region_vh)
+            t3 = time.perf_counter()
+            t2 = t1 + (t3 - t_region)           # "histogram": the rest, "region": the region
+        self.image = _plot.Image(img, background=self.background)
+        self.vh = vh
+        self.shares = vh.component_shares(self._tf)
+        return {"render": t1 - t0, "histogram": t2 - t1, "region": t3 - t2}
+
+    def compute_region(self):
+        """Measure only the region's VH (:attr:`region_vh`); the image and :attr:`vh` stand.
+
+        Returns
+        -------
+        dict
+            As :meth:`compute`'s, with ``render`` and ``histogram`` 0.
+        """
+        t0 = time.perf_counter()
+        self.region_vh = self._region_histogram()
+        return {"render": 0.0, "histogram": 0.0, "region": time.perf_counter() - t0}
+
+    def _region_histogram(self):
+        if self._region is None:
+            return None
+        return _histogram(self._renderer, self.volume, self._tf, self._camera,
+                          **self.sampling, region=self._region)
+
+    def _whole_from(self, region_vh):
+        """The whole image's VH from the region's and the rest's (paper eq. 4 sums pixels)."""
+        from ..histogram import VisibilityHistogram
+
+        rest = self._rest
+        if rest is None:                      # the region is the whole image
+            return region_vh
+        other = _histogram(self._renderer, self.volume, self._tf, self._camera,
+                           **self.sampling, region=rest)
+        info = dict(other.info)
+        info["region"] = None
+        for key in ("samples", "seconds"):
+            a, b = region_vh.info.get(key), other.info.get(key)
+            info[key] = a + b if isinstance(a, (int, float)) and isinstance(b, (int, float)) \
+                else None
+        return VisibilityHistogram(region_vh.values + other.values, region_vh.value_range,
+                                   method=other.method, tf=self._tf, volume=self.volume,
+                                   info=info)
+
+    @property
+    def _rest(self):
+        """The pixels outside :attr:`region` (a bool mask), or None if there are none."""
+        W, H = self.size
+        r = self._region
+        if isinstance(r, tuple):
+            rest = np.ones((H, W), bool)
+            rest[r[1]:r[3], r[0]:r[2]] = False
+        else:
+            rest = ~r
+        return rest if rest.any() else None
+
+    def optimize(self, **kwargs):
+        """Run :func:`vdtf.optimize` from the current TF and make its result the TF (``O``
+        stays).
+
+        The target ``O``, the weights, the backend and the sampling are the model's unless
+        ``kwargs`` give ``target=`` or ``weights=``; every other keyword goes to
+        :func:`vdtf.optimize` (``method=``, ``fit=``, ``visibility_target=``, ``options=``,
+        ``callback=``, ...). Sets :attr:`last_result`; call :meth:`compute` to see the result.
+
+        Returns
+        -------
+        OptimizeResult
+        """
+        from ..optimization import optimize
+
+        kwargs.setdefault("target", self._target)
+        kwargs.setdefault("weights", self.weights)
+        res = optimize(self.volume, self._tf, self._camera, renderer=self._renderer,
+                       **self.sampling, **kwargs)
+        self.last_result = res
+        self.set_tf(res.tf, target=False)
+        return res
+
+    def explore(self, parameter, direction=+1, **kwargs):
+        """Run :func:`vdtf.explore` on one parameter and make its result the TF (``O`` stays).
+
+        As :meth:`optimize`: the model's target, weights, backend and sampling, unless
+        ``kwargs`` give ``target=`` or ``weights=``.
+
+        Returns
+        -------
+        ExploreResult
+        """
+        from ..optimization import explore
+
+        kwargs.setdefault("target", self._target)
+        kwargs.setdefault("weights", self.weights)
+        res = explore(self.volume, self._tf, self._camera, parameter=parameter,
+                      direction=direction, renderer=self._renderer, **self.sampling, **kwargs)
+        self.last_result = res
+        self.set_tf(res.tf, target=False)
+        return res
+
+
+class Editor2DModel(_Model):
+    """The state of the 2D transfer-function editor and what it computes, without widgets.
+
+    Parameters
+    ----------
+    volume : Volume
+    camera : Camera, optional
+    tf : GaussianMixture2D, optional
+        Default: :func:`vdtf.presets.default_tf` made 2D
+        (:meth:`~vdtf.GaussianMixture2D.from_mixture`, wide on the gradient axis).
+    renderer : None, "auto", "gpu", "reference" or a backend
+    bins : (int, int)
+        ``(Nv, Ng)``.
+    slices : int
+    size : (int, int)
+    colormap : optional
+    background : colour
+    weights : 3 floats
+        The optimizer's ``(β1, β2, β3)``.
+
+    Attributes
+    ----------
+    volume, size, colormap, background, bins, slices, backend
+        As :class:`EditorModel`'s.
+    vh : VisibilityHistogram2D or None
+    image : vdtf.plot.Image or None
+    shares : numpy.ndarray
+    last_result : OptimizeResult or None
+
+    Examples
+    --------
+    >>> import vdtf
+    >>> from vdtf.widgets.model import Editor2DModel
+    >>> vol = vdtf.datasets.box((8, 8, 8), value=1.0)
+    >>> tf = vdtf.GaussianMixture2D([[0.9, 0.5]], [[0.1, 0.4]], [0.5])
+    >>> m = Editor2DModel(vol, tf=tf, renderer="reference", bins=(16, 8), slices=8,
+    ...                   size=(16, 16))
+    >>> m.set_parameter(0, "amplitude", 0.2)
+    >>> m.compute()
+    >>> float(m.tf.amplitudes[0]), m.vh.values.shape
+    (0.2, (16, 8))
+    >>> m.close()
+    """
+
+    def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=(128, 32),
+                 slices=128, size=(256, 256), colormap=None,
+                 background=_plot.DEFAULT_BACKGROUND, weights=(0.5, 0.5, 1.0)):
+        from ..transfer2d import GaussianMixture2D
+        from ..validation import check_bins_2d, check_slices
+
+        self._setup(volume, camera, size, colormap, background, weights)
+        if tf is None:
+            from ..presets import default_tf
+
+            tf = GaussianMixture2D.from_mixture(default_tf(volume), 0.5, 1.0)
+        if not isinstance(tf, GaussianMixture2D):
+            raise TypeError(f"tf must be a vdtf.GaussianMixture2D (one slider row per bell), "
+                            f"got {type(tf).__name__}")
+        self.bins = check_bins_2d(bins)
+        self.slices = check_slices(slices)
+        self._tf = tf
+        self._target = tf
+        self._open(renderer)
+        self.vh = None
+        self.image = None
+        self.shares = np.zeros(tf.n_components)
+        self.last_result = None
+
+    @property
+    def tf(self):
+        """The current :class:`~vdtf.GaussianMixture2D` (set it with :meth:`set_tf`)."""
+        return self._tf
+
+    def set_tf(self, tf, *, target):
+        """Make ``tf`` the current transfer function; ``target=True`` makes it the optimizer's
+        target ``O`` too."""
+        from ..transfer2d import GaussianMixture2D
+
+        if not isinstance(tf, GaussianMixture2D):
+            raise TypeError(f"tf must be a vdtf.GaussianMixture2D, got {type(tf).__name__}")
+        self._tf = tf
+        if target:
+            self._target = tf
+
+    @property
+    def target(self):
+        """The optimizer's target opacity ``O``: the TF as last set by a slider."""
+        return self._target
+
+    def set_parameter(self, i, key, value):
+        """Set parameter ``key`` (one of :data:`PARAMS_2D`; widths as σ, not log10) of bell
+        ``i`` to ``value``: a change by hand, so the new TF is ``O`` too."""
+        theta = self._tf.params.reshape(-1, len(PARAMS_2D)).copy()
+        theta[i, PARAMS_2D.index(key)] = float(value)
+        self.set_tf(self._tf.with_params(theta.ravel()), target=True)
+
+    def compute(self):
+        """Render the image and measure the 2D VH and the shares for the current state."""
+        kw = dict(bins=self.bins, slices=self.slices)
+        r = self._renderer
+        img = r.render_2d(self.volume, self._tf, self._camera, colormap=self.colormap, **kw)
+        self.vh = r.visibility_histogram_2d(self.volume, self._tf, self._camera, **kw)
+        self.image = _plot.Image(img, background=self.background)
+        self.shares = self.vh.component_shares(self._tf)
+
+    def optimize(self, **kwargs):
+        """Run :func:`vdtf.optimize` over the 2D bins from the current TF and make its result
+        the TF (``O`` stays). The model's backend, sampling, weights and target unless
+        ``kwargs`` give them; keywords go to :func:`vdtf.optimize`. Returns the result."""
+        from ..optimization import optimize
+
+        kw = dict(renderer=self._renderer, bins=self.bins, slices=self.slices,
+                  weights=self.weights, target=self._target)
+        kw.update(kwargs)
+        res = optimize(self.volume, self._tf, self._camera, **kw)
+        self.last_result = res
+        self.set_tf(res.tf, target=False)
+        return res
