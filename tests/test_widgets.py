@@ -85,6 +85,25 @@ def test_orbit_sliders_move_the_camera(editor):
     assert not np.allclose(np.array(editor.image), img0)
     editor.set_view(10, 5)
     assert (editor.azimuth.value, editor.elevation.value) == (10.0, 5.0)
+    assert (editor.camera.azimuth, editor.camera.elevation) == (10.0, 5.0)
+
+
+def test_set_view_has_no_private_keyword(editor, monkeypatch):
+    # the public signature is (azimuth, elevation); the sliders go through a private method
+    import inspect
+
+    assert list(inspect.signature(TransferFunctionEditor.set_view).parameters) == \
+        ["self", "azimuth", "elevation"]
+    with pytest.raises(TypeError):
+        editor.set_view(10, 5, _from_slider=True)
+    redraws = []
+    real = editor.update
+    monkeypatch.setattr(editor, "update", lambda: (redraws.append(1), real())[1])
+    editor.set_view(-60, 30)                               # one redraw, the sliders follow
+    assert redraws == [1] and (editor.azimuth.value, editor.elevation.value) == (-60.0, 30.0)
+    editor.azimuth.value = 45.0                            # a slider: one redraw as well
+    assert redraws == [1, 1] and editor.camera.azimuth == 45.0
+    assert editor.camera.elevation == 30.0
 
 
 def test_add_and_remove_gaussians(editor):

@@ -388,6 +388,7 @@ class TransferFunctionEditor(_Lifetime):
                            for b, n in zip(m.weights, names))
         for s in self.betas:
             s.observe(self._on_beta, names="value")
+        self._on_beta(None)                # the weights are what the sliders show
         self.method = w.Dropdown(options=["cg", "sd", "L-BFGS-B"], value="cg",
                                  description="method")
         self.fit = w.Dropdown(options=[("all parameters", "all"),
@@ -692,19 +693,31 @@ class TransferFunctionEditor(_Lifetime):
     def _on_view(self, change):
         if self._syncing:
             return
-        self.set_view(self.azimuth.value, self.elevation.value, _from_slider=True)
+        self._orbit(self.azimuth.value, self.elevation.value)
+
+    def _orbit(self, azimuth, elevation):
+        """Orbit the camera and redraw; the orbit sliders stand (what moving them runs)."""
+        self.model.set_view(azimuth, elevation)
+        self.update()
 
     # ------------------------------------------------------------------ actions
-    def set_view(self, azimuth, elevation, *, _from_slider=False):
-        """Orbit the camera to ``azimuth``/``elevation`` (degrees) and redraw."""
-        self.model.set_view(azimuth, elevation)
-        if not _from_slider:
-            self._syncing += 1
-            try:
-                self.azimuth.value, self.elevation.value = float(azimuth), float(elevation)
-            finally:
-                self._syncing -= 1
-        self.update()
+    def set_view(self, azimuth, elevation):
+        """Orbit the camera to ``azimuth``/``elevation`` (degrees) and redraw.
+
+        The orbit sliders move there too (without a redraw of their own).
+
+        Parameters
+        ----------
+        azimuth, elevation : float
+            Degrees, as :meth:`vdtf.Camera.orbit` takes them; the camera keeps its
+            projection, field of view, distance and size.
+        """
+        self._syncing += 1
+        try:
+            self.azimuth.value, self.elevation.value = float(azimuth), float(elevation)
+        finally:
+            self._syncing -= 1
+        self._orbit(azimuth, elevation)
 
     def add_component(self, mean=0.5, sigma=0.05, amplitude=0.2):
         """Append a Gaussian (a new slider row) and redraw."""
