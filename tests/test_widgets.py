@@ -389,7 +389,7 @@ def test_integration_menu_drives_every_pass_and_the_optimizer(editor, integratio
     res = editor.optimize()
     assert res.history[0]["energy"] == pytest.approx(vdtf.energy.evaluate(
         editor.volume, tf0(), editor.camera, target=tf0(), weights=editor.weights,
-        **kw).total, rel=1e-9)
+        renderer="reference", **kw).total, rel=1e-9)     # the editor's backend
     with pytest.raises(ValueError, match="integration"):
         TransferFunctionEditor(editor.volume, tf=tf0(), renderer="reference",
                                integration="exact", **KW)
