@@ -37,7 +37,10 @@ def editor(vol):
 
 
 def test_builds_and_draws(editor):
-    assert editor.backend == "reference (numpy)"
+    # the backend is the object itself (the editor's renderer); its description says which
+    assert editor.backend is editor.renderer
+    assert editor.backend.description == editor.backend_description == "reference (numpy)"
+    assert "reference (numpy)" in editor.status.value and "reference (numpy)" in repr(editor)
     assert isinstance(editor.renderer, vdtf.ReferenceRenderer)
     assert editor.image.shape == (32, 32, 4)
     assert editor.vh.bins == 32
@@ -255,7 +258,8 @@ def test_default_tf_and_camera(vol):
 
 def test_gpu_editor_matches_the_reference(vol, renderer):
     with TransferFunctionEditor(vol, tf=tf0(), renderer=renderer, **KW) as ed:
-        assert ed.renderer is renderer and ed.backend.startswith("gpu")
+        assert ed.renderer is renderer and ed.backend is renderer
+        assert ed.backend.description.startswith("gpu") and ed.backend_description.startswith("gpu")
         ed.sliders[0]["amplitude"].value = 0.5
         ref = vdtf.reference.visibility_histogram(vol, ed.tf, ed.camera, bins=32, slices=24)
         assert np.abs(ed.vh.values - ref.values).sum() / ref.values.sum() < 1e-4
@@ -557,3 +561,22 @@ def test_model_state_and_refusals(vol):
         m.close()
         m.close()                                          # idempotent
     assert m.renderer is None
+
+
+def test_backend_is_the_object_in_both_editors(vol):
+    from vdtf.widgets import TransferFunction2DEditor
+
+    ref = vdtf.ReferenceRenderer()
+    tf2 = vdtf.GaussianMixture2D([[0.5, 0.5]], [[0.1, 0.4]], [0.5])
+    with TransferFunction2DEditor(vol, tf=tf2, renderer=ref, bins=(16, 8), slices=8,
+                                  size=(16, 16)) as ed2:
+        assert ed2.backend is ed2.renderer is ref
+        assert ed2.backend_description == ref.description == "reference (numpy)"
+        assert "(reference (numpy))" in ed2.status.value
+        assert "backend='reference (numpy)'" in repr(ed2)
+    ed = TransferFunctionEditor(vol, tf=tf0(), renderer="reference", **KW)
+    assert isinstance(ed.backend, vdtf.ReferenceRenderer)
+    assert "backend='reference (numpy)'" in repr(ed)
+    ed.close()
+    # closed: no backend any more, the description stays for the record
+    assert ed.backend is None and ed.backend_description == "reference (numpy)"

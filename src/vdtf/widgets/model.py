@@ -58,7 +58,7 @@ class _Model:
         self._camera = camera.with_size(self.size)
 
     def _open(self, renderer):
-        self._renderer, self._owns_renderer, self.backend = open_renderer(renderer)
+        self._renderer, self._owns_renderer, self._description = open_renderer(renderer)
         self.closed = False
 
     @property
@@ -79,10 +79,22 @@ class _Model:
         self._weights = weights
 
     @property
-    def renderer(self):
+    def backend(self):
         """The backend in use (:class:`vdtf.Renderer` or :class:`vdtf.ReferenceRenderer`);
-        ``None`` once :meth:`close` has run."""
+        ``None`` once :meth:`close` has run. Its ``description`` says which it is."""
         return self._renderer
+
+    @property
+    def renderer(self):
+        """The backend in use: the same object as :attr:`backend`."""
+        return self._renderer
+
+    @property
+    def backend_description(self) -> str:
+        """What the backend is: ``"gpu: <GL renderer string>"`` or ``"reference (numpy)"``
+        (its ``description``, as :func:`vdtf.backend.open_renderer` reports it; kept after
+        :meth:`close`)."""
+        return self._description
 
     def close(self):
         """Release the backend if this model created it. Idempotent."""
@@ -139,8 +151,8 @@ class EditorModel(_Model):
         ``"sampled"``, ``"preintegrated"`` or ``"quadratic"``.
     shading : bool
         Whether :meth:`compute` shades the image (the VH does not depend on it).
-    backend : str
-        The backend's description (``"gpu: ..."`` or ``"reference (numpy)"``).
+    backend : Renderer or ReferenceRenderer
+        The backend object (also :attr:`renderer`); :attr:`backend_description` says which.
     vh : VisibilityHistogram or None
         The whole image's VH after :meth:`compute`.
     region_vh : VisibilityHistogram or None

@@ -1,4 +1,4 @@
-"""The editors' widgets: sliders, images, buttons and their layout (the view of :mod:`vdtf.widgets`).
+"""The editors' widgets: sliders, images, buttons and layout (the view of :mod:`vdtf.widgets`).
 
 :class:`TransferFunctionEditor` and :class:`TransferFunction2DEditor` build the ipywidgets,
 turn their events into calls of an :class:`~vdtf.widgets.model.EditorModel` (or
@@ -80,8 +80,6 @@ class _Lifetime:
                                 "(:meth:`VisibilityHistogram.component_shares`).")
     last_result = _forward("last_result", "What the last \"Optimize\" (or \"explore\") "
                                           "produced, or ``None``.")
-    backend = _forward("backend", "The backend's description: ``\"gpu: <GL renderer>\"`` or "
-                                  "``\"reference (numpy)\"``.", settable=False)
 
     def _repr_mimebundle_(self, **kwargs):
         return self.widget._repr_mimebundle_(**kwargs)
@@ -430,6 +428,13 @@ class TransferFunctionEditor(_Lifetime):
 
     # ------------------------------------------------------------------ properties
     region_vh = _forward("region_vh", "The VH of :attr:`region`, or ``None`` without one.")
+    backend = _forward("backend", "The backend object (:class:`vdtf.Renderer` or "
+                                  ":class:`vdtf.ReferenceRenderer`, the same as "
+                                  ":attr:`renderer`); ``.description`` says which.",
+                       settable=False)
+    backend_description = _forward("backend_description", "``\"gpu: <GL renderer "
+                                   "string>\"`` or ``\"reference (numpy)\"``: the backend's "
+                                   "description (kept after :meth:`close`).", settable=False)
 
     @property
     def tf(self) -> GaussianMixture:
@@ -820,7 +825,8 @@ class TransferFunctionEditor(_Lifetime):
         colour = "#b00020" if error else "#333"
         lat = ""
         if keep_latency and np.isfinite(self.last_latency):
-            lat = f"<br><small>redraw {1000 * self.last_latency:.0f} ms · {self.backend}</small>"
+            lat = (f"<br><small>redraw {1000 * self.last_latency:.0f} ms · "
+                   f"{self.backend_description}</small>")
         self.status.value = (f"<div style='line-height:1.3'><span style='color:{colour}'>"
                              f"{html.escape(text)}</span>{lat}</div>")
 
@@ -889,7 +895,7 @@ class TransferFunctionEditor(_Lifetime):
             region = f" · region {where}: {share:.1%} of the visibility"
         self.status.value = (f"<div style='line-height:1.3'><small>redraw "
                              f"{1000 * self.last_latency:.0f} ms ({parts}, plot "
-                             f"{1000 * t['plot']:.0f}) · {self.backend} · visible "
+                             f"{1000 * t['plot']:.0f}) · {self.backend_description} · visible "
                              f"{vh.total / max(1, np.prod(self.size)):.1%} of the image{region}"
                              f"</small></div>")
 
@@ -897,7 +903,7 @@ class TransferFunctionEditor(_Lifetime):
     def __repr__(self):
         return (f"TransferFunctionEditor({self.model.tf!r}, camera=azimuth "
                 f"{self.azimuth.value:g}, elevation {self.elevation.value:g}, "
-                f"backend={self.backend!r})")
+                f"backend={self.backend_description!r})")
 
 
 class TransferFunction2DEditor(_Lifetime):
@@ -975,6 +981,13 @@ class TransferFunction2DEditor(_Lifetime):
         self.update()
 
     weights = _forward("weights", "The optimizer's ``(β1, β2, β3)``.")
+    backend = _forward("backend", "The backend object (:class:`vdtf.Renderer` or "
+                                  ":class:`vdtf.ReferenceRenderer`, the same as "
+                                  ":attr:`renderer`); ``.description`` says which.",
+                       settable=False)
+    backend_description = _forward("backend_description", "``\"gpu: <GL renderer "
+                                   "string>\"`` or ``\"reference (numpy)\"``: the backend's "
+                                   "description (kept after :meth:`close`).", settable=False)
 
     @property
     def camera(self) -> Camera:
@@ -1082,7 +1095,7 @@ class TransferFunction2DEditor(_Lifetime):
         self.last_latency = time.perf_counter() - t0
         shares = ", ".join(f"{i}: {s:.0%}" for i, s in enumerate(m.shares))
         self.status.value = (f"visible {m.vh.total:.4g} px; shares {shares}; "
-                             f"{self.last_latency * 1e3:.0f} ms ({self.backend})")
+                             f"{self.last_latency * 1e3:.0f} ms ({self.backend_description})")
 
     def optimize(self, **kwargs):
         """Run :func:`vdtf.optimize` over the 2D bins from the current transfer function (the
@@ -1097,4 +1110,5 @@ class TransferFunction2DEditor(_Lifetime):
         return res
 
     def __repr__(self):
-        return f"TransferFunction2DEditor({self.model.tf!r}, backend={self.backend!r})"
+        return (f"TransferFunction2DEditor({self.model.tf!r}, "
+                f"backend={self.backend_description!r})")
