@@ -136,6 +136,7 @@ def test_optimize_writes_a_fitted_tf(capsys, small, tmp_path):
     assert isinstance(fitted, vdtf.GaussianMixture) and fitted.n_components == 2
     cam = vdtf.Camera.orbit(30, 20, size=(24, 24))
     res = vdtf.optimize(vol, tf, cam, weights=(0.5, 0.5, 1), options={"maxiter": 2}, bins=32,
+                        renderer="reference",
                         slices=16)
     np.testing.assert_allclose(fitted.params, res.x, rtol=1e-9, atol=1e-12)
     assert "energy" in stdout and (tmp_path / "after.png").exists()
@@ -171,15 +172,23 @@ def test_optimize_to_a_visibility_target(capsys, tmp_path):
     tf = vdtf.GaussianMixture([0.5, 1.0], [0.1, 0.1], [0.6, 0.6])
     tf.save(d / "tf.json")
     status, stdout, err = run(capsys, "optimize", d / "vol.npy", "--tf", d / "tf.json", *TINY,
-                              "--target", "0.5,0.5", "--maxiter", 5, "--output", d / "o.json")
+                              "--visibility-target", "0.5,0.5", "--maxiter", 5, "--output",
+                              d / "o.json")
     assert status == 0, err and "after" in stdout
+    assert "deprecated" not in err
+    new = vdtf.TransferFunction.load(d / "o.json")
     status, _, err = run(capsys, "optimize", d / "vol.npy", "--tf", d / "tf.json", *TINY,
-                         "--target", "0.2,0.3,0.5", "--output", d / "o.json")
+                         "--visibility-target", "0.2,0.3,0.5", "--output", d / "o.json")
     assert status == 2
     assert_one_line_error(err, "2 shares")
     status, _, err = run(capsys, "optimize", d / "vol.npy", "--tf", d / "tf.json", *TINY,
-                         "--target", "0,-1", "--output", d / "o.json")
-    assert status == 2 and "--target" in err
+                         "--visibility-target", "0,-1", "--output", d / "o.json")
+    assert status == 2 and "--visibility-target" in err
+    # the old spelling still works, the same run, with a note that says what to use
+    status, _, err = run(capsys, "optimize", d / "vol.npy", "--tf", d / "tf.json", *TINY,
+                         "--target", "0.5,0.5", "--maxiter", 5, "--output", d / "old.json")
+    assert status == 0 and "--target is deprecated, use --visibility-target" in err
+    assert vdtf.TransferFunction.load(d / "old.json") == new
 
 
 def test_demo_writes_everything(capsys, tmp_path):

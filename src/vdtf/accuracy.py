@@ -48,7 +48,6 @@ from collections import OrderedDict
 
 import numpy as np
 
-from .sampling import Sampling
 from .validation import MAX_SLICES
 
 __all__ = ["choose", "histogram_error", "image_error", "SAFETY", "PROBE_FRACTION",

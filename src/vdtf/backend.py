@@ -21,7 +21,7 @@ from __future__ import annotations
 import atexit
 import threading
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np

@@ -54,8 +54,12 @@ _COLUMNS = ("volume", "view", "time_step", "fun", "nit", "seconds", "shares", "t
 
 # keywords of vdtf.optimize that a batch sets itself or that cannot travel to a worker
 _OWN_KEYWORDS = ("volume", "tf0", "camera", "renderer", "callback")
-_HISTOGRAM_KEYWORDS = ("bins", "slices", "interpolation", "opacity_unit", "method", "region",
-                       "integration")
+def _histogram_keywords():
+    """``sampling`` and the fields of :class:`vdtf.Sampling` (``method`` is the deprecated
+    spelling of ``histogram_method``)."""
+    from .sampling import Sampling
+
+    return ("sampling",) + Sampling.fields()
 _GLOB_CHARS = set("*?[")
 
 
@@ -316,9 +320,22 @@ def _run_on_loaded(row, loaded, renderer, run):
 
 
 def _on_backend(run, renderer):
-    """``run(backend, context_seconds)`` on the reference, or on this process's renderer."""
+    """``run(backend, context_seconds)`` on the reference, on this process's renderer, or on a
+    backend the task makes from a class or factory (released after the task)."""
+    if callable(renderer):
+        from .backend import as_backend
+
+        t0 = time.perf_counter()
+        backend, owned = as_backend(renderer)
+        try:
+            return run(backend, time.perf_counter() - t0)
+        finally:
+            if owned:
+                backend.release()
     if renderer == "reference" or (renderer == "auto" and not _gl_works()):
-        return run(None, 0.0)
+        from .reference import ReferenceRenderer
+
+        return run(ReferenceRenderer(), 0.0)
     return _PROCESS.call(run)
 
 
@@ -528,10 +545,23 @@ def _check_tf(tf, name):
 
 
 def _check_renderer(renderer):
-    if not isinstance(renderer, str) or renderer not in RENDERERS:
-        raise ValueError(f"renderer must be one of {', '.join(map(repr, RENDERERS))} (each "
-                         f"worker makes its own renderer), got {renderer!r}")
-    return renderer
+    """A backend name (:data:`RENDERERS`), or a backend class or factory that each task calls
+    (it travels to the workers, so it must pickle). A backend object cannot travel: each
+    worker makes its own."""
+    if isinstance(renderer, str):
+        if renderer not in RENDERERS:
+            raise ValueError(f"renderer must be one of {', '.join(map(repr, RENDERERS))}, a "
+                             f"backend class or a factory (each worker makes its own backend), "
+                             f"got {renderer!r}")
+        return renderer
+    if callable(renderer) and not callable(getattr(renderer, "visibility_histogram", None)) \
+            or isinstance(renderer, type):
+        return renderer
+    from .validation import describe
+
+    raise TypeError(f"renderer must be one of {', '.join(map(repr, RENDERERS))}, a backend "
+                    f"class or a factory returning a backend (each worker makes its own; a "
+                    f"backend object cannot travel to the workers), got {describe(renderer)}")
 
 
 def _check_output(output):
@@ -570,8 +600,27 @@ def _check_keywords(keywords, allowed, function):
 
 def _optimize_keywords():
     from .optimization import optimize
+    from .sampling import Sampling
 
-    return [k for k in inspect.signature(optimize).parameters if k not in _OWN_KEYWORDS]
+    params = inspect.signature(optimize).parameters
+    own = [k for k, p in params.items()
+           if k not in _OWN_KEYWORDS and p.kind is not inspect.Parameter.VAR_KEYWORD]
+    return own + list(Sampling.fields())
+
+
+def _deprecated_method(keywords, function):
+    """``method=`` of a histogram run is the histogram pass: the old spelling of
+    ``histogram_method`` (``method`` is the optimizer wherever both appear)."""
+    if "method" in keywords:
+        import warnings
+
+        warnings.warn(f"{function}(method=...) names the histogram pass; spell it "
+                      f"histogram_method=... (method is the optimizer's name in vdtf)",
+                      DeprecationWarning, stacklevel=3)
+        if "histogram_method" in keywords:
+            raise TypeError(f"{function}() got both method= and histogram_method=; give one")
+        keywords["histogram_method"] = keywords.pop("method")
+    return keywords
 
 
 def _jsonable(value):
@@ -731,7 +780,7 @@ def _run(kind, volumes, tf_json, cameras, *, client, output, warm_start, rendere
     outdir = _check_output(output)
 
     shared = {"kind": kind, "tf": json.loads(tf_json), "warm_start": warm_start,
-              "renderer": renderer, "keywords": _jsonable(keywords)}
+              "renderer": _jsonable(renderer), "keywords": _jsonable(keywords)}
     tasks = []   # one per (volume, view), in row order
     for i, (spec, label) in enumerate(entries):
         token = _volume_token(spec, read_options)
@@ -834,7 +883,7 @@ def _submit_and_collect(client, kind, todo, tasks, n_views, tf_json, warm_start,
 # --------------------------------------------------------------------------------------------
 
 def optimize_many(volumes, tf0, cameras, *, client=None, output=None, warm_start=None,
-                  renderer="gpu", read_options=None, progress=True, workers=None, retries=1,
+                  renderer="auto", read_options=None, progress=True, workers=None, retries=1,
                   **optimize_keywords):
     """Optimize a transfer function for every volume and view on Dask (paper eq. 8 per pair).
 
@@ -864,10 +913,12 @@ def optimize_many(volumes, tf0, cameras, *, client=None, output=None, warm_start
         ``t − 1``'s result (from its start if step ``t − 1`` failed), so the transfer functions
         stay coherent over time. The steps of one view then run one after the other (the views
         still run in parallel).
-    renderer : {"gpu", "auto", "reference"}
+    renderer : {"auto", "gpu", "reference"}, backend class or factory
+        ``"auto"`` (default): the GPU where a worker has OpenGL, else the float64 reference;
         ``"gpu"``: each worker's :class:`vdtf.Renderer` (a worker without OpenGL gives error
-        rows); ``"auto"``: the GPU where a worker has OpenGL, else the float64 reference;
-        ``"reference"``: the reference everywhere.
+        rows); ``"reference"``: the reference everywhere. A backend class or a factory (a
+        callable returning a backend, picklable) is called by each task, and the backend it
+        makes is released after it.
     read_options : dict, optional
         Keywords for :func:`vdtf.read` (``shape``, ``dtype`` for ``.raw`` files, ...).
     progress : bool
@@ -879,10 +930,11 @@ def optimize_many(volumes, tf0, cameras, *, client=None, output=None, warm_start
         matters for failures outside them). A worker that dies mid-task has its tasks rerun on
         the others regardless (up to ``distributed.scheduler.allowed-failures`` times).
     **optimize_keywords
-        Passed to :func:`vdtf.optimize`: ``weights``, ``method``, ``gradient``, ``options``,
-        ``fit``, ``visibility_target``, ``target``, ``importance``, ``bounds``, ``bins``,
-        ``slices``, ``interpolation``, ``opacity_unit``, ... (any keyword of
-        :func:`vdtf.optimize` but ``renderer`` and ``callback``).
+        Passed to :func:`vdtf.optimize`: ``weights``, ``method`` (the optimizer),
+        ``gradient``, ``options``, ``fit``, ``visibility_target``, ``target``, ``importance``,
+        ``bounds``, ``sampling`` and the fields of :class:`vdtf.Sampling` (``bins``,
+        ``slices``, ``tolerance``, ``histogram_method``, ...) — any keyword of
+        :func:`vdtf.optimize` but ``renderer`` and ``callback``.
 
     Returns
     -------
@@ -931,7 +983,7 @@ def optimize_many(volumes, tf0, cameras, *, client=None, output=None, warm_start
                 read_options=read_options, progress=progress, workers=workers, retries=retries)
 
 
-def histograms_many(volumes, tf, cameras, *, client=None, output=None, renderer="gpu",
+def histograms_many(volumes, tf, cameras, *, client=None, output=None, renderer="auto",
                     read_options=None, progress=True, workers=None, retries=1, **keywords):
     """The visibility histogram (paper eq. 4) of every volume and view, on Dask.
 
@@ -944,9 +996,10 @@ def histograms_many(volumes, tf, cameras, *, client=None, output=None, renderer=
     tf : TransferFunction
         The transfer function measured.
     **keywords
-        Passed to the backend's ``visibility_histogram``: ``bins``, ``slices``,
-        ``interpolation``, ``opacity_unit``, ``method`` (GPU only), ``region``,
-        ``integration`` (where the renderer has them).
+        Passed to the backend's ``visibility_histogram``: ``sampling`` and the fields of
+        :class:`vdtf.Sampling` (``bins``, ``slices``, ``tolerance``, ``integration``,
+        ``histogram_method``, ``region``, ...). ``method`` is the old spelling of
+        ``histogram_method`` (a :class:`DeprecationWarning`).
 
     Returns
     -------
@@ -962,7 +1015,8 @@ def histograms_many(volumes, tf, cameras, *, client=None, output=None, renderer=
         As for :func:`optimize_many`.
     """
     tf_json = _check_tf(tf, "tf")
-    _check_keywords(keywords, _HISTOGRAM_KEYWORDS, "histograms_many")
+    keywords = _deprecated_method(dict(keywords), "histograms_many")
+    _check_keywords(keywords, _histogram_keywords(), "histograms_many")
     return _run("histogram", volumes, tf_json, cameras, client=client, output=output,
                 warm_start=None, renderer=renderer, keywords=keywords,
                 read_options=read_options, progress=progress, workers=workers, retries=retries)

@@ -23,9 +23,16 @@ from pathlib import Path
 import numpy as np
 
 from .presets import DEMO_TF, GENERIC_TF, default_tf  # the presets live in vdtf.presets
-from .sampling import INTEGRATIONS
+from .sampling import IMAGE_TOLERANCE, INTEGRATIONS, VH_TOLERANCE
 
 __all__ = ["main", "default_tf", "load_volume", "build_parser", "DEMO_TF"]
+
+#: The demo's image tolerance under ``--slices auto``: its after.png is then within 3e-4 mean
+#: absolute of a converged render (the margin of :data:`vdtf.accuracy.SAFETY` included).
+DEMO_IMAGE_TOLERANCE = 2e-4
+
+#: Slices of ``vdtf bench`` under ``--slices auto`` (its methods are compared at one plan).
+BENCH_SLICES = 128
 
 #: Built-in volume names accepted in place of a file.
 BUILTIN = ("tooth", "neghip")
@@ -92,11 +99,12 @@ def _weights(text):
 
 
 def _shares_arg(text):
-    """``--target`` as K shares ``S1,S2,...`` (>= 0, normalized to sum 1 by the optimizer)."""
-    vals = _floats(text, None, "--target")
+    """``--visibility-target`` as K shares ``S1,S2,...`` (>= 0, normalized to sum 1 by the
+    optimizer)."""
+    vals = _floats(text, None, "--visibility-target")
     if min(vals) < 0 or not sum(vals) > 0:
-        raise argparse.ArgumentTypeError(f"--target must be shares >= 0, not all 0, got "
-                                         f"{text!r}")
+        raise argparse.ArgumentTypeError(f"--visibility-target must be shares >= 0, not all 0, "
+                                         f"got {text!r}")
     return vals
 
 
@@ -128,6 +136,62 @@ def _positive_int(name):
     return parse
 
 
+def _slices_arg(text):
+    """``--slices``: ``auto`` (the plan that meets ``--tolerance``) or a positive integer."""
+    if str(text).strip().lower() == "auto":
+        return "auto"
+    return _positive_int("--slices")(text)
+
+
+def _tolerance_arg(name):
+    def parse(text):
+        from .validation import check_tolerance
+
+        try:
+            return check_tolerance(float(text), name)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)
+                                             if "must" in str(exc) else
+                                             f"{name} must be a number, got {text!r}") from None
+    return parse
+
+
+def _bins_1d_arg(text):
+    """``--bins`` of ``vdtf batch``: ``N``, an integer in [2, 65536]."""
+    from .validation import check_bins
+
+    try:
+        return check_bins(int(text), "--bins")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc) if "must" in str(exc) else
+                                         f"--bins must be an integer, got {text!r}") from None
+
+
+class _DeprecatedTarget(argparse.Action):
+    """``--target`` (the visibility target's old spelling): works, with a note to use
+    ``--visibility-target`` (``target`` is the user's opacity O in the API)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print("vdtf: note: --target is deprecated, use --visibility-target (in the API "
+              "target= is the user's opacity, not a visibility share)", file=sys.stderr)
+        setattr(namespace, self.dest, values)
+
+
+def _plan_text(info):
+    """The plan of a result's ``info`` in words: slices, integration, error estimate."""
+    text = f"{info.get('slices')} slices, {info.get('integration')}"
+    if info.get("substeps") not in (None, 1):
+        text += f" x{info['substeps']}"
+    if info.get("error_estimate") is not None:
+        text += f", est. error {info['error_estimate']:.1e}"
+    return text
+
+
+def _plan_record(info):
+    return {k: info.get(k) for k in ("slices", "integration", "substeps", "error_estimate",
+                                     "tolerance")}
+
+
 def _bins_arg(text):
     """``--bins``: ``N`` (a 1D histogram) or ``NVxNG`` (value × gradient-magnitude bins, 2D)."""
     parts = str(text).lower().split("x")
@@ -137,9 +201,12 @@ def _bins_arg(text):
         raise argparse.ArgumentTypeError(f"--bins must be N or NVxNG (e.g. 256 or 256x64), got "
                                          f"{text!r}") from None
     if len(vals) == 1:
-        if vals[0] < 1:
-            raise argparse.ArgumentTypeError(f"--bins must be a positive integer, got {text!r}")
-        return vals[0]
+        from .validation import check_bins
+
+        try:
+            return check_bins(vals[0], "--bins")
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
     from .validation import check_bins_2d
 
     try:
@@ -227,58 +294,53 @@ def _check_output(path, suffixes, option="--output"):
 
 # ----------------------------------------------------------------------------- backend
 class _Backend:
-    """The renderer chosen by --renderer: a GPU Renderer or the numpy reference."""
+    """The backend chosen by --renderer (:func:`vdtf.backend.as_backend`) and the sampling
+    of the command line (:func:`_sampling`); what it can do is read from its capabilities."""
 
-    def __init__(self, choice, quiet=False, integration="sampled"):
-        from .backend import open_renderer
+    def __init__(self, choice, quiet=False, sampling=None, image_sampling=None):
+        import warnings
 
-        self.choice = choice
-        self.integration = integration
-        from .reference import ReferenceRenderer
+        from .backend import ReferenceFallbackWarning, as_backend, capabilities_of
 
-        self.renderer, self._owned, self.description = open_renderer(choice)
-        self._reference = isinstance(self.renderer, ReferenceRenderer)
-        if self._reference and choice == "auto" and not quiet:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", ReferenceFallbackWarning)
+            self.renderer, self._owned = as_backend(choice, shared=False)
+        if any(issubclass(w.category, ReferenceFallbackWarning) for w in caught) and not quiet:
             print("vdtf: note: OpenGL is not available here, using the numpy reference renderer "
                   "(slower; use --size/--slices to shrink the work)", file=sys.stderr)
+        self.description = getattr(self.renderer, "description", type(self.renderer).__name__)
+        self.capabilities = capabilities_of(self.renderer)
+        self.sampling = sampling
+        self.image_sampling = image_sampling if image_sampling is not None else sampling
 
-    def _method(self, method, kw):
-        """``kw`` with ``method`` for the GPU; the reference takes only "auto"/"reference"."""
-        if not self._reference:
-            kw["method"] = method
-        elif method not in ("auto", "reference"):
-            raise _Error(f"--method {method!r} needs the GPU renderer; the reference has only "
-                         "'reference'")
-        if self.integration != "sampled":
-            kw.setdefault("integration", self.integration)
-        return kw
-
-    def _two_d(self, name, volume, tf, camera, method, kw):
-        """The ``*_2d`` call of the backend for ``--bins NVxNG``."""
-        from . import reference
-
-        target = self.renderer if self.renderer is not None else reference
-        if self.integration != "sampled":
-            raise _Error(f"--integration {self.integration} is not available with 2D bins "
-                         f"(--bins NVxNG); use --integration sampled")
-        if self._reference and method not in ("auto", "reference"):
-            raise _Error(f"--method {method!r} needs the GPU renderer; the reference has only "
-                         "'reference'")
-        return getattr(target, name)(volume, tf, camera, method=method, **kw)
+    def _check(self, method, kind, tf, sampling):
+        caps = self.capabilities
+        methods = caps.histogram_methods if kind == "histogram" else caps.render_methods
+        if method not in methods:
+            hint = (" (the GPU passes need --renderer gpu or auto where OpenGL works)"
+                    if caps.name == "reference" else "")
+            article = "an image" if kind == "image" else "a histogram"
+            raise _Error(f"--method {method!r} is not {article} pass of the {caps.name} "
+                         f"backend ({self.description}); it has {', '.join(methods)}{hint}")
+        two_d = sampling.is_2d(tf)
+        if two_d and not caps.two_d:
+            raise _Error(f"--bins NVxNG (a 2D histogram) needs a backend with 2D transfer "
+                         f"functions; {self.description} has none")
+        ints = caps.integrations_for(two_d, method)
+        if sampling.integration not in ("auto",) + ints:
+            raise _Error(f"--integration {sampling.integration} is not available "
+                         f"{'with 2D bins (--bins NVxNG)' if two_d else f'with --method {method}'}"
+                         f" on {self.description}; it has {', '.join(ints)}")
 
     def render(self, volume, tf, camera, method="auto", **kw):
-        from .backend import render as _render
+        self._check(method, "image", tf, self.image_sampling)
+        return self.renderer.render(volume, tf, camera, sampling=self.image_sampling,
+                                    method=method, **kw)
 
-        if isinstance(kw.get("bins"), tuple):
-            return self._two_d("render_2d", volume, tf, camera, method, kw)
-        return _render(self.renderer, volume, tf, camera, **self._method(method, kw))
-
-    def histogram(self, volume, tf, camera, method="auto", **kw):
-        from .backend import visibility_histogram as _histogram
-
-        if isinstance(kw.get("bins"), tuple):
-            return self._two_d("visibility_histogram_2d", volume, tf, camera, method, kw)
-        return _histogram(self.renderer, volume, tf, camera, **self._method(method, kw))
+    def histogram(self, volume, tf, camera, method="auto"):
+        self._check(method, "histogram", tf, self.sampling)
+        return self.renderer.visibility_histogram(
+            volume, tf, camera, sampling=self.sampling.replace(histogram_method=method))
 
     def close(self):
         if self._owned and self.renderer is not None:
@@ -292,9 +354,17 @@ class _Backend:
         self.close()
 
 
-def _integration(args):
-    """``--integration`` (``"sampled"`` where a command has no such option)."""
-    return getattr(args, "integration", None) or "sampled"
+def _sampling(args, goal="histogram"):
+    """The :class:`vdtf.Sampling` of the command line's sampling options (for images with
+    ``goal="image"``: ``--image-tolerance``)."""
+    from .sampling import Sampling
+
+    tol = getattr(args, "image_tolerance" if goal == "image" else "tolerance", None)
+    try:
+        return Sampling(bins=args.bins, slices=args.slices, tolerance=tol,
+                        integration=getattr(args, "integration", None) or "auto")
+    except (TypeError, ValueError) as exc:
+        raise _Error(str(exc)) from None
 
 
 def _camera(args):
@@ -364,13 +434,13 @@ def _cmd_render(args):
     vol = _volume(args)
     tf = _load_tf(args.tf, vol)
     cam = _camera(args)
-    with _Backend(args.renderer, args.quiet, _integration(args)) as be:
+    with _Backend(args.renderer, args.quiet, _sampling(args),
+                  _sampling(args, "image")) as be:
         t0 = time.perf_counter()
-        img = be.render(vol, tf, cam, method=args.method, slices=args.slices, bins=args.bins,
-                        colormap=args.colormap)
+        img = be.render(vol, tf, cam, method=args.method, colormap=args.colormap)
         dt = time.perf_counter() - t0
     plot.save_png(img, out, background=args.background)
-    _say(args, f"wrote {out} ({cam.size[0]}x{cam.size[1]}, {args.slices} slices, "
+    _say(args, f"wrote {out} ({cam.size[0]}x{cam.size[1]}, {_plan_text(img.info)}, "
                f"{be.description}, {dt:.2f} s)")
     return 0
 
@@ -383,17 +453,18 @@ def _cmd_histogram(args):
     vol = _volume(args)
     tf = _load_tf(args.tf, vol)
     cam = _camera(args)
-    with _Backend(args.renderer, args.quiet, _integration(args)) as be:
+    with _Backend(args.renderer, args.quiet, _sampling(args),
+                  _sampling(args, "image")) as be:
         t0 = time.perf_counter()
-        vh = be.histogram(vol, tf, cam, method=args.method, bins=args.bins, slices=args.slices)
+        vh = be.histogram(vol, tf, cam, method=args.method)
         dt = time.perf_counter() - t0
-        img = be.render(vol, tf, cam, slices=args.slices, bins=args.bins,
-                        colormap=args.colormap) if plot_path else None
+        img = be.render(vol, tf, cam, colormap=args.colormap) if plot_path else None
     if out.suffix.lower() == ".csv":
         vh.to_csv(out)
     else:
         out.write_text(json.dumps(vh.to_dict(), indent=1))
-    lines = [f"wrote {out} ({vh.bins} bins, method {vh.method}, {be.description}, {dt:.2f} s)",
+    lines = [f"wrote {out} ({vh.bins} bins, {_plan_text(vh.info)}, method {vh.method}, "
+             f"{be.description}, {dt:.2f} s)",
              f"visible: {vh.total:.6g} pixels of {cam.size[0] * cam.size[1]} "
              f"({vh.total / (cam.size[0] * cam.size[1]):.1%} of the image)",
              f"share of the visibility per Gaussian (value: share): {_share_text(vh, tf)}"]
@@ -413,14 +484,14 @@ def _run_optimize(args, be, vol, tf, cam, desc):
     method = "cg" if args.method is None else args.method
     from .transfer2d import GaussianMixture2D
 
-    target = getattr(args, "target", None)
+    target = getattr(args, "visibility_target", None)
     if target is not None:
         if not isinstance(tf, (GaussianMixture, GaussianMixture2D)):
-            raise _Error("--target needs a GaussianMixture transfer function (one share per "
-                         "Gaussian)")
+            raise _Error("--visibility-target needs a GaussianMixture transfer function (one "
+                         "share per Gaussian)")
         if len(target) != tf.n_components:
-            raise _Error(f"--target needs {tf.n_components} shares, one per Gaussian of the "
-                         f"transfer function, got {len(target)}")
+            raise _Error(f"--visibility-target needs {tf.n_components} shares, one per "
+                         f"Gaussian of the transfer function, got {len(target)}")
     if args.fit != "all" and not isinstance(tf, (GaussianMixture, GaussianMixture2D)):
         raise _Error(f"--fit {args.fit} needs a GaussianMixture transfer function")
     bar = _bar(args, args.maxiter, desc)
@@ -431,10 +502,10 @@ def _run_optimize(args, be, vol, tf, cam, desc):
 
     t0 = time.perf_counter()
     try:
-        res = optimize(vol, tf, cam, renderer=be.renderer, weights=args.weights, method=method,
-                       gradient=args.gradient, fit=args.fit, visibility_target=target,
-                       callback=callback, options={"maxiter": args.maxiter},
-                       bins=args.bins, slices=args.slices, integration=be.integration)
+        res = optimize(vol, tf, cam, renderer=be.renderer, sampling=be.sampling,
+                       weights=args.weights, method=method, gradient=args.gradient,
+                       fit=args.fit, visibility_target=target, callback=callback,
+                       options={"maxiter": args.maxiter})
     finally:
         bar.close()
     return res, time.perf_counter() - t0
@@ -449,18 +520,19 @@ def _cmd_optimize(args):
     vol = _volume(args)
     tf = _load_tf(args.tf, vol)
     cam = _camera(args)
-    with _Backend(args.renderer, args.quiet, _integration(args)) as be:
-        vh0 = be.histogram(vol, tf, cam, bins=args.bins, slices=args.slices)
+    with _Backend(args.renderer, args.quiet, _sampling(args),
+                  _sampling(args, "image")) as be:
+        vh0 = be.histogram(vol, tf, cam)
         res, dt = _run_optimize(args, be, vol, tf, cam, "optimize")
         img = None
         if image_path or plot_path:
-            img = be.render(vol, res.tf, cam, slices=args.slices, bins=args.bins,
-                            colormap=args.colormap)
+            img = be.render(vol, res.tf, cam, colormap=args.colormap)
     res.tf.save(out)
     e0 = res.history[0]["energy"] if res.history else float("nan")
     lines = [f"wrote {out}",
              f"energy E = β1·E_S + β2·E_V + β3·E_C with β = {args.weights}: {e0:.6g} -> "
              f"{res.fun:.6g} ({res.nit} iterations, {res.method}, {dt:.2f} s; {res.message})",
+             f"sampling: {_plan_text(dict(res.sampling.as_dict(), error_estimate=res.error_estimate, tolerance=None))}",
              f"share of the visibility per Gaussian before: {_share_text(vh0, tf)}",
              f"                                     after:  {_share_text(res.histogram, res.tf)}"]
     if image_path:
@@ -485,17 +557,16 @@ def _cmd_demo(args):
     vol = datasets.tooth() if args.volume is None else _volume(args)
     tf = _load_tf(args.tf, vol)
     cam = _camera(args)
-    kw = dict(bins=args.bins, slices=args.slices)
-    with _Backend(args.renderer, args.quiet, _integration(args)) as be:
+    with _Backend(args.renderer, args.quiet, _sampling(args),
+                  _sampling(args, "image")) as be:
         t0 = time.perf_counter()
-        img0 = plot.Image(be.render(vol, tf, cam, colormap=args.colormap, shading=True, **kw),
-                          background=args.background)
-        vh0 = be.histogram(vol, tf, cam, **kw)
+        raw0 = be.render(vol, tf, cam, colormap=args.colormap, shading=True)
+        img0 = plot.Image(raw0, background=args.background)
+        vh0 = be.histogram(vol, tf, cam)
         t_first = time.perf_counter() - t0
         res, t_opt = _run_optimize(args, be, vol, tf, cam, "optimize")
-        img1 = plot.Image(be.render(vol, res.tf, cam, colormap=args.colormap, shading=True,
-                                    **kw),
-                          background=args.background)
+        raw1 = be.render(vol, res.tf, cam, colormap=args.colormap, shading=True)
+        img1 = plot.Image(raw1, background=args.background)
         vh1 = res.histogram
     files = {}
 
@@ -524,6 +595,9 @@ def _cmd_demo(args):
         "camera": {"azimuth": args.azimuth, "elevation": args.elevation, "size": list(cam.size),
                    "projection": args.projection},
         "renderer": be.description, "bins": args.bins, "slices": args.slices,
+        "sampling": {"histogram": _plan_record(vh0.info), "image": _plan_record(raw1.info),
+                     "optimize": _plan_record(dict(res.sampling.as_dict(),
+                                                   error_estimate=res.error_estimate))},
         "weights": list(args.weights), "method": res.method, "fit": args.fit,
         "energy_before": e0, "energy_after": res.fun, "terms_after": res.terms,
         "iterations": res.nit, "message": res.message,
@@ -535,7 +609,8 @@ def _cmd_demo(args):
     (outdir / "summary.json").write_text(json.dumps(summary, indent=1))
     _say(args,
          f"vdtf demo: {label} {vol.shape[::-1]} voxels, {cam.size[0]}x{cam.size[1]} pixels, "
-         f"{args.slices} slices, {args.bins} bins, {be.description}",
+         f"{args.bins} bins, {be.description}",
+         f"  sampling:   VH {_plan_text(vh0.info)}; images {_plan_text(raw1.info)}",
          f"  user's TF:  {tf}",
          f"  optimized:  {res.tf}",
          f"  energy {e0:.5g} -> {res.fun:.5g} in {res.nit} iterations ({res.method}, "
@@ -554,7 +629,10 @@ def _cmd_bench(args):
     vol = _volume(args) if args.volume else load_volume("tooth")
     tf = _load_tf(args.tf, vol)
     cam = _camera(args)
-    kw = dict(bins=args.bins, slices=args.slices)
+    # methods are compared at one fixed plan ("auto" would let each pick its own)
+    slices = BENCH_SLICES if args.slices == "auto" else args.slices
+    kw = dict(bins=args.bins, slices=slices,
+              integration="sampled" if args.integration == "auto" else args.integration)
     rows = []
     t0 = time.perf_counter()
     ref_vh = reference.visibility_histogram(vol, tf, cam, **kw)
@@ -568,21 +646,22 @@ def _cmd_bench(args):
     if args.renderer == "reference":
         description = "reference (numpy)"
     else:
-        from .backend import open_renderer
+        from .backend import as_backend, capabilities_of
 
         try:
-            r, owned, description = open_renderer("gpu")
+            r, owned = as_backend("gpu")
+            description = r.description
         except Exception as exc:
             if args.renderer == "gpu":
                 raise
             r, owned, description = None, False, f"reference only (no GPU: {exc})"
         if r is not None:
-            try:
-                from .gl.renderer import HISTOGRAM_METHODS, RENDER_METHODS
-            except ImportError:  # pragma: no cover
-                HISTOGRAM_METHODS, RENDER_METHODS = ("auto",), ("auto",)
-            jobs = [("render", m) for m in RENDER_METHODS if m != "auto"]
-            jobs += [("histogram", m) for m in HISTOGRAM_METHODS if m != "auto"]
+            caps = capabilities_of(r)
+            jobs = [("render", m) for m in caps.render_methods if m != "auto"
+                    and kw["integration"] in caps.integrations_for(False, m)]
+            jobs += [("histogram", m) for m in caps.histogram_methods if m != "auto"
+                     and kw["integration"] in caps.integrations_for(False, m)]
+
             bar = _bar(args, len(jobs), "bench")
             try:
                 for what, m in jobs:
@@ -607,7 +686,7 @@ def _cmd_bench(args):
                     r.release()
     w, h = cam.size
     lines = [f"vdtf bench: {vol.name or args.volume} {vol.shape[::-1]} voxels, {w}x{h} pixels, "
-             f"{args.slices} slices, {args.bins} bins, {samples} samples; {description}",
+             f"{slices} slices, {args.bins} bins, {samples} samples; {description}",
              f"{'what':<10} {'method':<10} {'time (ms)':>10} {'Msamples/s':>11} "
              f"{'rel. L1 vs reference':>21}",
              "-" * 66]
@@ -647,19 +726,19 @@ def _cmd_batch(args):
     read_options = {k: v for k, v in dict(shape=args.shape, dtype=args.dtype,
                                           spacing=args.spacing, value_range=args.value_range,
                                           scalars=args.scalars).items() if v is not None}
-    target = args.target
+    target = args.visibility_target
     if target is not None:
         if not isinstance(tf, GaussianMixture):
-            raise _Error("--target needs a GaussianMixture transfer function (one share per "
-                         "Gaussian)")
+            raise _Error("--visibility-target needs a GaussianMixture transfer function (one "
+                         "share per Gaussian)")
         if len(target) != tf.n_components:
-            raise _Error(f"--target needs {tf.n_components} shares, one per Gaussian of the "
-                         f"transfer function, got {len(target)}")
+            raise _Error(f"--visibility-target needs {tf.n_components} shares, one per "
+                         f"Gaussian of the transfer function, got {len(target)}")
     if args.fit != "all" and not isinstance(tf, GaussianMixture):
         raise _Error(f"--fit {args.fit} needs a GaussianMixture transfer function")
     keywords = dict(weights=args.weights, method="cg" if args.method is None else args.method,
                     gradient=args.gradient, fit=args.fit, options={"maxiter": args.maxiter},
-                    bins=args.bins, slices=args.slices)
+                    sampling=_sampling(args))
     if target is not None:
         keywords["visibility_target"] = target
     client = None
@@ -711,7 +790,34 @@ def build_parser():
     parser.add_argument("--version", action="version", version=f"vdtf {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
-    def add_common(p, size=(256, 256), slices=256, bins=256):
+    def add_sampling(g, bins=256, two_d=True, image_tolerance=None):
+        g.add_argument("--slices", type=_slices_arg, default="auto", metavar="N|auto",
+                       help="view-aligned slices through the volume, or 'auto' (default): the "
+                            "least work whose error is within --tolerance")
+        g.add_argument("--tolerance", type=_tolerance_arg("--tolerance"), default=None,
+                       metavar="TOL",
+                       help=f"with --slices auto: the VH's relative L1 error (default "
+                            f"{VH_TOLERANCE:g})")
+        g.add_argument("--image-tolerance", type=_tolerance_arg("--image-tolerance"),
+                       default=image_tolerance, metavar="TOL",
+                       help=f"with --slices auto: an image's mean absolute RGBA error (default "
+                            f"{image_tolerance or IMAGE_TOLERANCE:g})")
+        if two_d:
+            g.add_argument("--bins", type=_bins_arg, default=bins, metavar="N|NVxNG",
+                           help=f"histogram bins and TF table size (default {bins}); NVxNG "
+                                f"(e.g. 256x64): value × gradient-magnitude bins, a 2D "
+                                f"histogram (render, histogram and optimize)")
+        else:
+            g.add_argument("--bins", type=_bins_1d_arg, default=bins, metavar="N",
+                           help=f"histogram bins and TF table size (default {bins})")
+        g.add_argument("--integration", choices=("auto",) + INTEGRATIONS, default="auto",
+                       help="'sampled': point samples on the slices (the paper's); "
+                            "'preintegrated': the exact integral between voxel planes of a "
+                            "value linear there; 'quadratic': of a value quadratic there, "
+                            "through each piece's middle; 'auto' (default): chosen with "
+                            "--slices auto, else sampled")
+
+    def add_common(p, size=(256, 256), bins=256, image_tolerance=None):
         g = p.add_argument_group("input")
         g.add_argument("--tf", metavar="TF.json",
                        help="transfer function JSON (TransferFunction.save); default: for the "
@@ -741,17 +847,7 @@ def build_parser():
                        help="vertical field of view in degrees, perspective (default 30)")
         g.add_argument("--size", type=_size, default=size, metavar="N|WxH",
                        help=f"image size in pixels (default {size[0]})")
-        g.add_argument("--slices", type=_positive_int("--slices"), default=slices,
-                       help=f"view-aligned slices through the volume (default {slices})")
-        g.add_argument("--bins", type=_bins_arg, default=bins, metavar="N|NVxNG",
-                       help=f"histogram bins and TF table size (default {bins}); NVxNG (e.g. "
-                            f"256x64): value × gradient-magnitude bins, a 2D histogram "
-                            f"(render, histogram and optimize)")
-        g.add_argument("--integration", choices=INTEGRATIONS, default="sampled",
-                       help="'sampled': point samples on the slices (the paper's); "
-                            "'preintegrated': the exact integral between voxel planes of a "
-                            "value linear there; 'quadratic': of a value quadratic there, "
-                            "through each piece's middle (default sampled)")
+        add_sampling(g, bins, image_tolerance=image_tolerance)
         g.add_argument("--renderer", choices=("auto", "gpu", "reference"), default="auto",
                        help="'gpu': OpenGL (headless EGL), 'reference': the exact numpy "
                             "renderer, 'auto': the GPU if it works, else the reference "
@@ -781,10 +877,14 @@ def build_parser():
         g.add_argument("--fit", choices=("all", "amplitudes", "means", "sigmas"), default=fit,
                        help="which parameters move: all (means, widths, opacities), or only "
                             f"the peak opacities, the means or the widths; default {fit}")
-        g.add_argument("--target", type=_shares_arg, default=None, metavar="S1,S2,...",
-                       help="visibility target: the share of the image each Gaussian should "
-                            "get (normalized to sum 1), e.g. 0.2,0.3,0.5; default: make the "
-                            "important values visible (paper eq. 6)")
+        g.add_argument("--visibility-target", type=_shares_arg, default=None,
+                       metavar="S1,S2,...", dest="visibility_target",
+                       help="the share of the image each Gaussian should get (normalized to "
+                            "sum 1), e.g. 0.2,0.3,0.5; default: make the important values "
+                            "visible (paper eq. 6)")
+        g.add_argument("--target", type=_shares_arg, dest="visibility_target",
+                       action=_DeprecatedTarget, metavar="S1,S2,...",
+                       help="deprecated spelling of --visibility-target")
 
     def add(name, help_text, description, func):
         p = sub.add_parser(name, help=help_text, description=textwrap.dedent(description),
@@ -851,7 +951,7 @@ def build_parser():
             example:
               vdtf demo --output demo/ --size 192 --slices 192""",
             _cmd_demo)
-    add_common(p)
+    add_common(p, image_tolerance=DEMO_IMAGE_TOLERANCE)
     add_optimization(p, weights=(0.8, 0.2, 1.0), fit="amplitudes")
     p.add_argument("--output", "-o", required=True, metavar="DIR")
     p.add_argument("--volume", default=None, help="use another volume instead of the tooth")
@@ -865,7 +965,7 @@ def build_parser():
             example:
               vdtf bench --size 128 --slices 128 --repeat 5""",
             _cmd_bench)
-    add_common(p, size=(128, 128), slices=128, bins=128)
+    add_common(p, size=(128, 128), bins=128)
     p.add_argument("--volume", default=None, help="volume file or built-in name (default tooth)")
     p.add_argument("--repeat", type=_positive_int("--repeat"), default=3,
                    help="timed runs per method (default 3)")
@@ -905,9 +1005,10 @@ def build_parser():
                    help="worker processes of the local cluster (default: one per core)")
     g.add_argument("--timeout", type=float, default=30.0,
                    help="seconds to wait for --scheduler (default 30)")
-    g.add_argument("--renderer", choices=("gpu", "auto", "reference"), default="gpu",
-                   help="what each worker renders with (default gpu: a worker without OpenGL "
-                        "fails its tasks rather than run 100x slower)")
+    g.add_argument("--renderer", choices=("auto", "gpu", "reference"), default="auto",
+                   help="what each worker renders with: 'auto' (default) the GPU where a "
+                        "worker has OpenGL, else the numpy reference; 'gpu' fails the tasks "
+                        "of a worker without OpenGL rather than run 100x slower")
     g = p.add_argument_group("input")
     g.add_argument("--shape", type=_shape, metavar="NZ,NY,NX", help=".raw files: array shape")
     g.add_argument("--dtype", metavar="DTYPE", help=".raw files: voxel type, e.g. uint8")
@@ -923,10 +1024,7 @@ def build_parser():
                    help="vertical field of view in degrees, perspective (default 30)")
     g.add_argument("--size", type=_size, default=(128, 128), metavar="N|WxH",
                    help="image size in pixels (default 128)")
-    g.add_argument("--slices", type=_positive_int("--slices"), default=128,
-                   help="view-aligned slices (default 128)")
-    g.add_argument("--bins", type=_positive_int("--bins"), default=256,
-                   help="histogram bins and TF table size (default 256)")
+    add_sampling(g, two_d=False)
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     add_optimization(p)
     return parser
