@@ -4,22 +4,42 @@ A visibility histogram (paper eq. 4) or an image is a discretization of the inte
 ray (paper eq. 2). Its error against the converged integral depends on how the ray is cut:
 
 * ``"sampled"`` (the paper's point samples) bins each sample whole, so the VH converges only as
-  ``1/slices`` (first order): halving the error doubles the work;
+  ``1/slices`` (first order): halving the error doubles the slices;
 * ``"preintegrated"`` and ``"quadratic"`` integrate exactly through the bin table along pieces
-  between voxel planes; what is left is the shape of the value along a piece (linear or
-  quadratic through its ends and middle) and the order of compositing inside a slab, so they
-  converge faster per slice but each piece costs more.
+  between voxel planes (and slab boundaries); what is left is the shape of the value along a
+  piece (linear, or quadratic through its ends and middle), which shrinks with the pieces'
+  length: ``substeps`` cuts every piece into equal parts.
 
 Which is cheapest depends on the data, the transfer function, the view and the machine, so
-:func:`choose` measures instead of guessing. It runs the candidate integrations on a *probe*:
-the same camera at a third of the resolution (at least 24 pixels a side), each at three
-resolutions ``n, 2n, 4n``. For each, the differences ``d(n) = ‖X_n − X_2n‖`` give the observed
-order ``p = log2(d(n)/d(2n))`` (clamped to the order the method can have) and, by Richardson's
-argument (``X_n = X* + C·n^−p``), the error of any resolution ``m``:
-``e(m) = d(2n)/(1 − 2^−p) · (2n/m)^p``. The time of each probe call fits the cost line
-``t(m) = a + b·m``, scaled to the full image's pixels. The plan is the cheapest ``(integration,
-m)`` whose predicted error is below the tolerance with a margin (:data:`SAFETY`); its
-``error_estimate`` is that prediction.
+:func:`choose` measures instead of guessing. It runs each candidate on a *probe* at three
+resolutions ``λ = 1, 2, 4`` (``"sampled"``: 64, 128, 256 slices; the pre-integrations:
+:data:`PIECE_SLICES` slices with 1, 2, 4 substeps). From the differences ``d(λ) = ‖X_λ − X_2λ‖``
+it takes the observed order ``p = log2(d(1)/d(2))`` (clamped to what the method can show,
+:data:`ORDERS`) and, by Richardson's argument (``X_λ = X* + C·λ^−p``), the error of any
+resolution: ``e(λ) = d(2)/(1 − 2^−p)·(2/λ)^p``. The cheapest plan whose predicted error is below
+``tolerance/``:data:`SAFETY` is run; its ``error_estimate`` is that prediction.
+
+The probe
+---------
+* **Histograms** are probed on the call's own rays: a third of the pixels in each direction
+  (every third row and column), in two interleaved halves ``A`` and ``B``. The errors of
+  different rays partly cancel in a histogram, so a probe with fewer rays shows more error than
+  the full image has. The two halves separate what they share (the systematic part,
+  ``S_b² ≈ d_A,b·d_B,b`` per bin) from what they do not (the rays' own scatter,
+  ``σ_b² ≈ (d_A,b − d_B,b)²/2``, which falls as ``1/rays``), and the full image's difference is
+  estimated as ``Σ_b sqrt(S_b² + σ_b²·n_half/n_pixels)``.
+* **Images** are probed at a third of the resolution per side (the mean absolute error of a
+  pixel does not depend on how many pixels there are).
+* **Cost.** Each probe call is timed; their time per unit of resolution (``Σt/Σλ``, so one
+  noisy call weighs a third), scaled from the probe's rays to the call's, predicts a plan's
+  time on this backend and machine (a pre-integrated piece costs differently on llvmpipe and
+  on a GPU).
+* With ``interpolation="linear"``, ``"preintegrated"`` is not probed: ``"quadratic"`` costs one
+  interpolation more per piece and converges faster (docs/accuracy.md); with ``"nearest"`` the
+  two coincide and ``"preintegrated"`` is probed.
+* Plans are cached per backend (:data:`CACHE_SIZE`), keyed by the volume, the transfer
+  function's parameters, the camera, the plan's fields and the goal: a repeated call does not
+  probe again. An optimization chooses once, at its start.
 
 Errors are the relative L1 distance ``Σ_b |VH[b] − VH*[b]| / Σ_b VH*[b]`` for a histogram (and
 the energy, its gradient and the optimizer) and the mean absolute premultiplied RGBA error for an
@@ -27,17 +47,16 @@ image.
 
 When the estimate can be wrong
 -------------------------------
-* Features smaller than the probe's pixels (a thin vessel seen at a few pixels) are missed by
-  the probe, whose error is then that of the rest of the image.
-* The probe's error is measured on fewer rays, and errors of different rays partly cancel in a
-  histogram: the probe then over-estimates, and the plan is finer (slower) than needed, not
-  less accurate.
-* Outside the asymptotic regime (the coarsest probe already far from converged, a transfer
-  function narrower than a bin step per slice) the observed order is clamped to the method's
-  lowest, which again errs on the side of more slices.
-* Timings of small probes are noisy; a wrong cost ranking costs time, never accuracy.
+* Features smaller than the probe's spacing (a vessel a pixel or two wide) may fall between the
+  probe's rays or pixels; the estimate is then that of the rest of the image.
+* Outside the asymptotic regime (the coarsest probe already far from converged, a bell narrower
+  than the value change over one step) the observed order is clamped to the method's lowest,
+  which errs on the side of a finer plan.
+* The probe measures the transfer function it is given: an optimization that moves a narrow
+  bell far from where it started may need a finer plan at the end than at the start.
+* Timings of small probes are noisy: a wrong cost ranking costs time, never accuracy.
 
-This module is numpy only: it calls the backend's own methods with fixed plans.
+This module is numpy only: it calls the backend through the ``run`` function it is given.
 """
 
 from __future__ import annotations
@@ -48,24 +67,30 @@ from collections import OrderedDict
 
 import numpy as np
 
-from .validation import MAX_SLICES
+from .validation import MAX_SLICES, MAX_SUBSTEPS
 
-__all__ = ["choose", "histogram_error", "image_error", "SAFETY", "PROBE_FRACTION",
-           "PROBE_MIN_SIDE", "LADDERS", "ORDERS", "AutoReport"]
+__all__ = ["choose", "histogram_error", "image_error", "SAFETY", "PROBE_STRIDE",
+           "PIECE_SLICES", "SAMPLED_SLICES", "ORDERS", "AutoReport", "CACHE_SIZE"]
 
 #: The plan's predicted error must be below ``tolerance / SAFETY``.
 SAFETY = 1.25
-#: The probe's image is this fraction of the call's, per side.
-PROBE_FRACTION = 1.0 / 3.0
-#: ... and at least this many pixels a side (never more than the call's own).
+#: The probe takes every ``PROBE_STRIDE``-th row and column (histograms) or an image that many
+#: times smaller per side (images), down to :data:`PROBE_MIN_SIDE` pixels a side.
+PROBE_STRIDE = 3
+#: Smallest side of a probe, in pixels (a call smaller than that is probed whole).
 PROBE_MIN_SIDE = 24
-#: The probe's three resolutions per integration (the first of each; then ×2, ×4).
-LADDERS = {"sampled": 64, "preintegrated": 16, "quadratic": 16}
-#: The orders of convergence each integration can show, ``(lowest, highest)``.
-ORDERS = {"sampled": (1.0, 2.0), "preintegrated": (1.0, 3.0), "quadratic": (1.0, 4.0)}
-#: Fewest slices of a chosen plan.
+#: The slices of ``"sampled"`` at the probe's first resolution (then ×2, ×4).
+SAMPLED_SLICES = 64
+#: The slices of the pre-integrations: their pieces are refined by ``substeps``.
+PIECE_SLICES = 16
+#: The orders of convergence each integration can show, ``(lowest, highest)``: point sampling
+#: bins whole samples and is first order (its observed order is not fitted).
+ORDERS = {"sampled": (1.0, 1.0), "preintegrated": (1.0, 3.0), "quadratic": (1.0, 4.0)}
+#: How much the point-sampled VH's errors at two resolutions are alike (:func:`_finest_error`).
+SAMPLED_CORRELATION = 0.5
+#: Fewest slices of a chosen ``"sampled"`` plan.
 MIN_SLICES = 8
-#: Plans kept per backend (the probe is repeated only for a new scene or tolerance).
+#: Plans kept per backend.
 CACHE_SIZE = 32
 
 
@@ -89,25 +114,52 @@ def image_error(img, reference) -> float:
 
 
 class AutoReport(dict):
-    """What ``"auto"`` chose and why: the plan's fields, ``error_estimate``, ``tolerance``,
-    ``goal``, ``candidates`` (per integration: the observed order, the slices it would need, its
-    predicted error and time) and ``probe_seconds``."""
+    """What ``"auto"`` chose and why: ``slices``, ``integration``, ``substeps``,
+    ``error_estimate``, ``tolerance``, ``goal``, ``candidates`` (per integration: the observed
+    ``order``, the plan it would need, its predicted ``error_estimate`` and
+    ``seconds_estimate``), ``probe_seconds`` and ``cached``."""
 
 
-def _probe_camera(camera, size):
-    w, h = size
-    pw = min(w, max(PROBE_MIN_SIDE, int(round(w * PROBE_FRACTION))))
-    ph = min(h, max(PROBE_MIN_SIDE, int(round(h * PROBE_FRACTION))))
-    return camera.with_size((pw, ph)), (pw * ph) / float(w * h)
+def _plan_of(integration, lam, base_substeps):
+    """The plan at resolution ``λ`` (a power of two or a real number >= 1)."""
+    if integration == "sampled":
+        slices = int(min(max(math.ceil(SAMPLED_SLICES * lam / 8.0) * 8, MIN_SLICES),
+                         MAX_SLICES))
+        return slices, base_substeps
+    return PIECE_SLICES, int(min(max(math.ceil(base_substeps * lam), 1), MAX_SUBSTEPS))
+
+
+def _resolution_of(integration, slices, substeps, base_substeps):
+    """The ``λ`` of a plan (the inverse of :func:`_plan_of`)."""
+    if integration == "sampled":
+        return slices / SAMPLED_SLICES
+    return substeps / base_substeps
 
 
 def _candidates(avail, sampling):
     if sampling.integration != "auto":
         return (sampling.integration,)
     out = [i for i in ("sampled", "preintegrated", "quadratic") if i in avail]
-    if sampling.interpolation == "nearest" and "quadratic" in out and "preintegrated" in out:
-        out.remove("quadratic")  # the value is constant on a piece: the two coincide
+    if "quadratic" in out and "preintegrated" in out:
+        # linear: quadratic pieces converge faster at one interpolation more; nearest: the same
+        out.remove("preintegrated" if sampling.interpolation == "linear" else "quadratic")
     return tuple(out) or ("sampled",)
+
+
+def _finest_error(d2, p, integration):
+    """The error at the probe's finest resolution from ``d2 = ‖X_2 − X_4‖``.
+
+    The pre-integrations' errors are smooth in the resolution (``X_λ = X* + C·λ^−p``,
+    Richardson): ``e_4 = d2/(2^p − 1)``. Point sampling's are not: a sample's bin jumps as
+    the planes move, so its errors at two resolutions are only partly correlated; with a
+    correlation of :data:`SAMPLED_CORRELATION` = ½, ``d2² = e_2² + e_4² − e_2·e_4`` and
+    ``e_4 = d2/√(4^p − 2^p + 1)`` (fully correlated it would be ``d2/(2^p − 1)``, uncorrelated
+    ``d2/√(4^p + 1)``; ½ is what the tooth's and the foot's VHs show, docs/accuracy.md).
+    """
+    if integration == "sampled":
+        rho = SAMPLED_CORRELATION
+        return d2 / math.sqrt(4.0 ** p + 1.0 - 2.0 * rho * 2.0 ** p)
+    return d2 / (2.0 ** p - 1.0)
 
 
 def _fit_order(d1, d2, integration):
@@ -120,13 +172,50 @@ def _fit_order(d1, d2, integration):
     return min(max(p, lo), hi)
 
 
-def _plan_for(n0, d2, p, tol):
-    """Fewest slices ``m`` (a multiple of 8) with predicted error ``<= tol``, and that
-    prediction: ``e(m) = e(2·n0)·(2·n0/m)^p`` with ``e(2·n0) = d2/(1 − 2^−p)``."""
-    e2 = d2 / (1.0 - 2.0 ** (-p))
-    m = 2 * n0 * (e2 / tol) ** (1.0 / p) if e2 > 0.0 else MIN_SLICES
-    m = int(min(max(math.ceil(m / 8.0) * 8, MIN_SLICES), MAX_SLICES))
-    return m, e2 * (2.0 * n0 / m) ** p
+def _probe_masks(size, region):
+    """Two interleaved boolean ``(H, W)`` masks of the probe's pixels, inside ``region``, and
+    the fraction of the call's pixels each holds."""
+    from .sampling import check_region
+
+    w, h = size
+    base = np.ones((h, w), dtype=bool)
+    reg = check_region(region, size)
+    if reg is not None:
+        base[:] = False
+        base.reshape(-1)[reg.pixels(size)] = True
+    stride = PROBE_STRIDE if min(w, h) >= PROBE_MIN_SIDE * PROBE_STRIDE else 1
+    grid = np.zeros((h, w), dtype=bool)
+    grid[stride // 2::stride, stride // 2::stride] = True
+    probe = base & grid
+    if probe.sum() < 64:
+        probe = base
+    idx = np.flatnonzero(probe.reshape(-1))
+    a = np.zeros(h * w, dtype=bool)
+    b = np.zeros(h * w, dtype=bool)
+    a[idx[0::2]] = True
+    b[idx[1::2]] = True
+    total = max(int(base.sum()), 1)
+    return a.reshape(h, w), b.reshape(h, w), (idx.size / 2.0) / total
+
+
+def _normalized(x):
+    x = np.asarray(x, dtype=np.float64).ravel()
+    s = float(x.sum())
+    return x / s if s > 0.0 else x
+
+
+def _histogram_difference(xa1, xb1, xa2, xb2, half_fraction):
+    """The full image's estimated ``‖VH_1 − VH_2‖₁/Σ VH`` from the two halves' VHs at two
+    resolutions: ``L(n) = S + c/√n`` for ``n`` rays (what the rays share, and their scatter),
+    measured on one half (``n``) and on both (``2n``), evaluated at the call's rays."""
+    half = 0.5 * (histogram_error(xa1, xa2) + histogram_error(xb1, xb2))
+    both = histogram_error(xa1 + xb1, xa2 + xb2)
+    k = 1.0 / math.sqrt(2.0)
+    noise = (half - both) / (1.0 - k)              # c/√n at one half's rays
+    if not noise > 0.0:
+        return both
+    shared = max(both - k * noise, 0.0)
+    return shared + noise * math.sqrt(half_fraction)
 
 
 def _scene_key(volume, tf, camera, sampling, goal, extra):
@@ -142,6 +231,18 @@ def _scene_key(volume, tf, camera, sampling, goal, extra):
             goal, extra)
 
 
+def _cache(owner):
+    cache = getattr(owner, "auto_plans", None)
+    if cache is None:
+        cache = OrderedDict()
+        if owner is not None:
+            try:
+                owner.auto_plans = cache
+            except AttributeError:  # an owner that takes no attributes: no cache
+                pass
+    return cache
+
+
 def choose(run, volume, tf, camera, sampling, goal="histogram", *, render_options=None,
            integrations=("sampled",), cache_owner=None):
     """The fixed plan that meets ``sampling``'s tolerance at the least predicted cost.
@@ -154,8 +255,8 @@ def choose(run, volume, tf, camera, sampling, goal="histogram", *, render_option
     volume, tf, camera
         The call's scene (``camera`` with its final image size).
     sampling : Sampling
-        With ``slices="auto"``; ``integration`` fixed or ``"auto"``, ``substeps`` fixed or
-        ``None`` (then 1).
+        With ``slices="auto"``; ``integration`` fixed or ``"auto"``, ``substeps`` fixed (then
+        the pre-integrations' plans start there) or ``None`` (1).
     goal : {"histogram", "image"}
         Which error the tolerance bounds.
     render_options : dict, optional
@@ -164,8 +265,7 @@ def choose(run, volume, tf, camera, sampling, goal="histogram", *, render_option
         The integrations to try under ``integration="auto"`` (those the backend's pass has
         for this call, :meth:`vdtf.backend.Capabilities.integrations_for`).
     cache_owner : object, optional
-        Keeps the last :data:`CACHE_SIZE` plans (in an attribute ``auto_plans``), so a repeated
-        call (the same scene, transfer function, view and tolerance) does not probe again.
+        Keeps the last :data:`CACHE_SIZE` plans (in an attribute ``auto_plans``).
 
     Returns
     -------
@@ -174,54 +274,66 @@ def choose(run, volume, tf, camera, sampling, goal="histogram", *, render_option
     report : AutoReport
     """
     tol = sampling.tolerance_for(goal)
-    cache = getattr(cache_owner, "auto_plans", None)
-    if cache is None:
-        cache = OrderedDict()
-        if cache_owner is not None:
-            try:
-                cache_owner.auto_plans = cache
-            except AttributeError:  # an owner that takes no attributes: no cache
-                pass
+    cache = _cache(cache_owner)
     extra = repr(sorted((render_options or {}).items(), key=lambda kv: kv[0]))
     key = _scene_key(volume, tf, camera, sampling, goal, extra)
     if key in cache:
         cache.move_to_end(key)
         plan, report = cache[key]
         return plan, AutoReport(report, cached=True)
-    size = camera.size
-    probe_cam, ratio = _probe_camera(camera, size)
-    substeps = 1 if sampling.substeps is None else sampling.substeps
-    base = sampling.replace(region=None, slices=64, integration="sampled", substeps=substeps)
-    candidates = {}
     t_all = time.perf_counter()
+    base_sub = 1 if sampling.substeps is None else sampling.substeps
+    if goal == "image":
+        w, h = camera.size
+        side = lambda n: min(n, max(PROBE_MIN_SIDE, int(round(n / PROBE_STRIDE))))  # noqa: E731
+        probe_cam = camera.with_size((side(w), side(h)))
+        ratio = (probe_cam.size[0] * probe_cam.size[1]) / float(w * h)
+        masks = None
+    else:
+        probe_cam = camera
+        mask_a, mask_b, half = _probe_masks(camera.size, sampling.region)
+        masks = (mask_a, mask_b)
+        ratio = 2.0 * half
+    base = sampling.replace(region=None)
+    candidates = {}
     for integration in _candidates(integrations, sampling):
-        n0 = LADDERS[integration]
         results, times = [], []
-        for m in (n0, 2 * n0, 4 * n0):
-            plan = base.replace(slices=m, integration=integration)
+        for lam in (1, 2, 4):
+            slices, substeps = _plan_of(integration, lam, base_sub)
+            plan = base.replace(slices=slices, integration=integration, substeps=substeps)
             t0 = time.perf_counter()
-            x = np.asarray(run(probe_cam, plan), dtype=np.float64)
+            if masks is None:
+                results.append(np.asarray(run(probe_cam, plan), dtype=np.float64))
+            else:
+                results.append(tuple(np.asarray(run(probe_cam, plan.replace(region=m)),
+                                                dtype=np.float64) for m in masks))
             times.append(time.perf_counter() - t0)
-            results.append(x)
-        err = image_error if goal == "image" else histogram_error
-        d1 = err(results[0], results[1])
-        d2 = err(results[1], results[2])
+        if masks is None:
+            d1 = image_error(results[0], results[1])
+            d2 = image_error(results[1], results[2])
+        else:
+            d1 = _histogram_difference(*results[0], *results[1], half)
+            d2 = _histogram_difference(*results[1], *results[2], half)
         p = _fit_order(d1, d2, integration)
-        m, e = _plan_for(n0, d2, p, tol / SAFETY)
-        # the cost line t = a + b·m through the probe's timings, scaled to the full image
-        ms = np.array([n0, 2 * n0, 4 * n0], dtype=np.float64)
-        b, a = np.polyfit(ms, np.array(times), 1)
-        b = max(b, 1e-12)
-        a = max(a, 0.0)
-        cost = a + b * m / ratio
-        candidates[integration] = {"order": p, "slices": m, "error_estimate": e,
-                                   "seconds_estimate": float(cost), "probe_errors": (d1, d2)}
+        e4 = _finest_error(d2, p, integration)      # the error at λ = 4
+        target = tol / SAFETY
+        lam = 4.0 * (e4 / target) ** (1.0 / p) if e4 > 0.0 else 0.0
+        slices, substeps = _plan_of(integration, max(lam, 1.0 / 64.0), base_sub)
+        lam_plan = _resolution_of(integration, slices, substeps, base_sub)
+        err = e4 * (4.0 / lam_plan) ** p
+        # the time per unit of resolution, from all three probe calls, scaled to the call's rays
+        cost = sum(times) / 7.0 * lam_plan / ratio
+        candidates[integration] = {"order": float(p), "slices": slices, "substeps": substeps,
+                                   "error_estimate": float(err),
+                                   "seconds_estimate": float(cost),
+                                   "probe_differences": (float(d1), float(d2))}
     best = min(candidates, key=lambda k: candidates[k]["seconds_estimate"])
     pick = candidates[best]
-    plan = sampling.replace(slices=pick["slices"], integration=best, substeps=substeps)
-    report = AutoReport(slices=pick["slices"], integration=best, substeps=substeps,
-                        error_estimate=float(pick["error_estimate"]), tolerance=tol, goal=goal,
-                        candidates=candidates, probe_size=probe_cam.size,
+    plan = sampling.replace(slices=pick["slices"], integration=best,
+                            substeps=pick["substeps"])
+    report = AutoReport(slices=pick["slices"], integration=best, substeps=pick["substeps"],
+                        error_estimate=pick["error_estimate"], tolerance=tol, goal=goal,
+                        candidates=candidates, probe_fraction=float(ratio),
                         probe_seconds=time.perf_counter() - t_all, cached=False)
     cache[key] = (plan, dict(report))
     while len(cache) > CACHE_SIZE:
