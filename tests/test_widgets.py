@@ -374,8 +374,10 @@ def test_shade_box_shades_the_image_only(editor):
 def test_integration_menu_drives_every_pass_and_the_optimizer(editor, integration):
     # the menu switches the image, the VH (and a region's) and the optimizer to the
     # pre-integrated integration: what the reference gives for the same keywords
-    assert editor.integration.value == "sampled"
-    assert list(editor.integration.options) == ["sampled", "preintegrated", "quadratic"]
+    # "auto" (the default) lets slices="auto" choose; with the fixture's slices=24, sampled
+    assert editor.integration.value == "auto" and editor.model.plan().integration == "sampled"
+    assert list(editor.integration.options) == ["auto", "sampled", "preintegrated",
+                                                "quadratic"]
     editor.region = (4, 4, 20, 20)
     editor.integration.value = integration
     kw = dict(bins=32, slices=24, integration=integration)
@@ -514,7 +516,7 @@ def test_the_editor_draws_what_its_model_holds(editor, vol):
     editor.integration.value = "preintegrated"
     assert m.tf.amplitudes[0] == 0.4 and m.target is m.tf
     assert m.weights == editor.weights == (0.5, 0.5, 0.25)
-    assert m.sampling == {"bins": 32, "slices": 24, "integration": "preintegrated"}
+    assert m.sampling == vdtf.Sampling(bins=32, slices=24, integration="preintegrated")
     # the model alone, in the same state, computes what the editor shows
     alone = EditorModel(vol, editor.camera, editor.tf, "reference",
                         integration="preintegrated", **KW)

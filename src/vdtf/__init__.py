@@ -12,18 +12,20 @@ a user cares about become visible.
 from importlib import import_module as _import_module
 
 from .camera import Camera
-from .histogram import VisibilityHistogram
+from .histogram import HistogramBase, VisibilityHistogram
+from .histogram2d import VisibilityHistogram2D
+from .sampling import Sampling
 from .transfer import (
     Box,
     GaussianMixture,
     PiecewiseLinear,
     Sum,
     TransferFunction,
+    TransferFunctionBase,
     Triangle,
 )
-from .volume import Volume
-from .histogram2d import VisibilityHistogram2D
 from .transfer2d import GaussianMixture2D, TransferFunction2D
+from .volume import Volume
 
 __version__ = "0.1.0"
 
@@ -55,6 +57,8 @@ _LAZY = {
     "validation": ("vdtf.validation", None),
     "presets": ("vdtf.presets", None),
     "batch": ("vdtf.batch", None),
+    "accuracy": ("vdtf.accuracy", None),
+    "adjoint": ("vdtf.adjoint", None),
 }
 
 
@@ -78,20 +82,43 @@ __all__ = [
     "Camera",
     "GaussianMixture",
     "GaussianMixture2D",
+    "HistogramBase",
     "PiecewiseLinear",
     "ReferenceRenderer",
     "Renderer",
+    "Sampling",
     "Sum",
     "TransferFunction",
     "TransferFunction2D",
+    "TransferFunctionBase",
     "Triangle",
     "VisibilityHistogram",
     "VisibilityHistogram2D",
     "Volume",
+    "accuracy",
+    "adjoint",
+    "backend",
+    "batch",
+    "camera",
+    "cli",
     "datasets",
     "energy",
     "explore",
+    "histogram",
+    "histogram2d",
+    "interop",
+    "io",
+    "optimization",
     "optimize",
+    "plot",
+    "presets",
     "read",
     "reference",
+    "sampling",
+    "shares",
+    "transfer",
+    "transfer2d",
+    "validation",
+    "volume",
+    "widgets",
 ]

@@ -18,9 +18,8 @@ import time
 import numpy as np
 
 from .. import plot as _plot
-from ..backend import open_renderer
+from ..backend import open_renderer  # noqa: F401 (vdtf.widgets re-exports it)
 from ..backend import render as _render
-from ..backend import visibility_histogram as _histogram
 from ..camera import Camera
 from ..transfer import GaussianMixture
 from ..validation import check_color
@@ -58,8 +57,48 @@ class _Model:
         self._camera = camera.with_size(self.size)
 
     def _open(self, renderer):
-        self._renderer, self._owns_renderer, self._description = open_renderer(renderer)
+        from ..backend import as_backend
+
+        self._renderer, self._owns_renderer = as_backend(renderer, shared=False)
+        self._description = getattr(self._renderer, "description",
+                                    type(self._renderer).__name__)
         self.closed = False
+        self._plans = {}
+
+    # ------------------------------------------------------------------ plans
+    def _plan_key(self, goal):
+        s = self.sampling
+        return (goal, repr(s.replace(region=None)), repr(self._camera),
+                bool(getattr(self, "shading", False)))
+
+    def plan(self, goal="histogram"):
+        """The fixed plan the next :meth:`compute` runs for ``goal`` (``"histogram"`` or
+        ``"image"``): the sampling itself when its slices are fixed, else the plan ``"auto"``
+        chose at the last :meth:`refine` (``None`` before the first)."""
+        s = self.sampling
+        if not s.auto:
+            return s.resolved()
+        return self._plans.get(self._plan_key(goal))
+
+    def refine(self):
+        """Choose the plans again for the current transfer function at the next
+        :meth:`compute` (slider moves reuse the plans chosen when the view, the sampling or
+        the bells last changed: they stay within the tolerance while a bell moves a little,
+        and a call to ``refine`` brings them back to it)."""
+        self._plans.clear()
+
+    def _run(self, goal, call):
+        """``call(sampling)`` with the plan of ``goal``; the first under ``"auto"`` chooses it
+        (from the result's ``info``) and keeps it."""
+        plan = self.plan(goal)
+        out = call(self.sampling if plan is None else plan)
+        if plan is None:
+            info = getattr(out, "info", None) or {}
+            if isinstance(info.get("slices"), int):
+                self._plans[self._plan_key(goal)] = self.sampling.replace(
+                    slices=info["slices"], integration=info.get("integration") or "sampled",
+                    substeps=info.get("substeps") or 1, region=None)
+        return out
 
     @property
     def camera(self) -> Camera:
@@ -184,12 +223,12 @@ class EditorModel(_Model):
     >>> m.close()
     """
 
-    def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=128, slices=128,
+    def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=128, slices="auto",
                  size=(256, 256), colormap=None, background=_plot.DEFAULT_BACKGROUND,
                  weights=(0.5, 0.5, 1.0), region=None, shading=False,
-                 integration="sampled"):
+                 integration="auto", tolerance=None):
         from ..sampling import check_flag, check_integration
-        from ..validation import check_bins, check_slices
+        from ..validation import check_bins, check_slices_or_auto, check_tolerance
 
         self._setup(volume, camera, size, colormap, background, weights)
         if tf is None:
@@ -200,11 +239,12 @@ class EditorModel(_Model):
             raise TypeError(f"tf must be a vdtf.GaussianMixture (the editor has one slider row "
                             f"per Gaussian), got {type(tf).__name__}")
         self.bins = check_bins(bins)
-        self.slices = check_slices(slices)
+        self.slices = check_slices_or_auto(slices)
+        self.tolerance = check_tolerance(tolerance)
         self._tf = tf
         self._target = tf
         self.shading = check_flag(shading, "shading")
-        self.integration = check_integration(integration)
+        self.integration = check_integration(integration, allow_auto=True)
         self._region = None
         self._region = self._check_region(region)      # before a renderer is opened
         self._open(renderer)
@@ -270,9 +310,13 @@ class EditorModel(_Model):
         return tuple(int(v) for v in checked.box)
 
     @property
-    def sampling(self) -> dict:
-        """The sampling keywords of every pass: ``bins``, ``slices`` and ``integration``."""
-        return dict(bins=self.bins, slices=self.slices, integration=self.integration)
+    def sampling(self):
+        """The :class:`vdtf.Sampling` of every pass: ``bins``, ``slices`` (``"auto"`` by
+        default), ``integration`` and ``tolerance``."""
+        from ..sampling import Sampling
+
+        return Sampling(bins=self.bins, slices=self.slices, integration=self.integration,
+                        tolerance=self.tolerance)
 
     def set_view(self, azimuth, elevation):
         """Orbit the camera to ``azimuth``/``elevation`` (degrees), keeping its projection,
@@ -293,16 +337,19 @@ class EditorModel(_Model):
     def add_component(self, mean=0.5, sigma=0.05, amplitude=0.2):
         """Append a bell (a change by hand)."""
         self.set_tf(self._tf.add_component(mean, sigma, amplitude), target=True)
+        self.refine()
 
     def remove_component(self, i):
         """Remove bell ``i`` (a change by hand); ``ValueError`` for the last one left."""
         if self._tf.n_components == 1:
             raise ValueError("a mixture needs at least one Gaussian; add another one first")
         self.set_tf(self._tf.remove_component(i), target=True)
+        self.refine()
 
     def reset(self):
         """Go back to the target opacity ``O``."""
         self.set_tf(self._target, target=False)
+        self.refine()
 
     # ------------------------------------------------------------------ computing
     def compute(self):
@@ -320,15 +367,16 @@ class EditorModel(_Model):
             rest's with a region) and ``region`` (0 without a region).
         """
         t0 = time.perf_counter()
-        kw = self.sampling
         extra = {"shading": True} if self.shading else {}
-        img = _render(self._renderer, self.volume, self._tf, self._camera,
-                      colormap=self.colormap, **kw, **extra)
+        img = self._run("image", lambda s: _render(
+            self._renderer, self.volume, self._tf, self._camera, sampling=s,
+            colormap=self.colormap, **extra))
         t1 = time.perf_counter()
-        if self._region is None:
-            vh = _histogram(self._renderer, self.volume, self._tf, self._camera, **kw)
+        if self._region is None or self.plan("histogram") is None:
+            vh = self._run("histogram", lambda s: self._renderer.visibility_histogram(
+                self.volume, self._tf, self._camera, sampling=s))
             t2 = time.perf_counter()
-            self.region_vh = None
+            self.region_vh = self._region_histogram()
             t3 = time.perf_counter()
         else:
             self.region_vh = self._region_histogram()
@@ -356,8 +404,9 @@ class EditorModel(_Model):
     def _region_histogram(self):
         if self._region is None:
             return None
-        return _histogram(self._renderer, self.volume, self._tf, self._camera,
-                          **self.sampling, region=self._region)
+        plan = self.plan("histogram") or self.sampling
+        return self._renderer.visibility_histogram(self.volume, self._tf, self._camera,
+                                                   sampling=plan, region=self._region)
 
     def _whole_from(self, region_vh):
         """The whole image's VH from the region's and the rest's (paper eq. 4 sums pixels)."""
@@ -366,8 +415,9 @@ class EditorModel(_Model):
         rest = self._rest
         if rest is None:                      # the region is the whole image
             return region_vh
-        other = _histogram(self._renderer, self.volume, self._tf, self._camera,
-                           **self.sampling, region=rest)
+        other = self._renderer.visibility_histogram(self.volume, self._tf, self._camera,
+                                                    sampling=self.plan("histogram"),
+                                                    region=rest)
         info = dict(other.info)
         info["region"] = None
         for key in ("samples", "seconds"):
@@ -407,10 +457,11 @@ class EditorModel(_Model):
 
         kwargs.setdefault("target", self._target)
         kwargs.setdefault("weights", self.weights)
-        res = optimize(self.volume, self._tf, self._camera, renderer=self._renderer,
-                       **self.sampling, **kwargs)
+        kwargs.setdefault("sampling", self.sampling)
+        res = optimize(self.volume, self._tf, self._camera, renderer=self._renderer, **kwargs)
         self.last_result = res
         self.set_tf(res.tf, target=False)
+        self.refine()                # a new transfer function: its own plans
         return res
 
     def explore(self, parameter, direction=+1, **kwargs):
@@ -427,10 +478,12 @@ class EditorModel(_Model):
 
         kwargs.setdefault("target", self._target)
         kwargs.setdefault("weights", self.weights)
+        kwargs.setdefault("sampling", self.sampling)
         res = explore(self.volume, self._tf, self._camera, parameter=parameter,
-                      direction=direction, renderer=self._renderer, **self.sampling, **kwargs)
+                      direction=direction, renderer=self._renderer, **kwargs)
         self.last_result = res
         self.set_tf(res.tf, target=False)
+        self.refine()
         return res
 
 
@@ -447,7 +500,7 @@ class Editor2DModel(_Model):
     renderer : None, "auto", "gpu", "reference" or a backend
     bins : (int, int)
         ``(Nv, Ng)``.
-    slices : int
+    slices : int or "auto"
     size : (int, int)
     colormap : optional
     background : colour
@@ -479,10 +532,10 @@ class Editor2DModel(_Model):
     """
 
     def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=(128, 32),
-                 slices=128, size=(256, 256), colormap=None,
-                 background=_plot.DEFAULT_BACKGROUND, weights=(0.5, 0.5, 1.0)):
+                 slices="auto", size=(256, 256), colormap=None,
+                 background=_plot.DEFAULT_BACKGROUND, weights=(0.5, 0.5, 1.0), tolerance=None):
         from ..transfer2d import GaussianMixture2D
-        from ..validation import check_bins_2d, check_slices
+        from ..validation import check_bins_2d, check_slices_or_auto, check_tolerance
 
         self._setup(volume, camera, size, colormap, background, weights)
         if tf is None:
@@ -493,7 +546,9 @@ class Editor2DModel(_Model):
             raise TypeError(f"tf must be a vdtf.GaussianMixture2D (one slider row per bell), "
                             f"got {type(tf).__name__}")
         self.bins = check_bins_2d(bins)
-        self.slices = check_slices(slices)
+        self.slices = check_slices_or_auto(slices)
+        self.tolerance = check_tolerance(tolerance)
+        self.integration = "sampled"     # the 2D passes sample the slice planes
         self._tf = tf
         self._target = tf
         self._open(renderer)
@@ -530,12 +585,23 @@ class Editor2DModel(_Model):
         theta[i, PARAMS_2D.index(key)] = float(value)
         self.set_tf(self._tf.with_params(theta.ravel()), target=True)
 
+    @property
+    def sampling(self):
+        """The :class:`vdtf.Sampling` of every pass (2D bins, ``slices`` ``"auto"`` by
+        default)."""
+        from ..sampling import Sampling
+
+        return Sampling(bins=self.bins, slices=self.slices, integration=self.integration,
+                        tolerance=self.tolerance)
+
     def compute(self):
-        """Render the image and measure the 2D VH and the shares for the current state."""
-        kw = dict(bins=self.bins, slices=self.slices)
+        """Render the image and measure the 2D VH and the shares for the current state (the
+        plans as :meth:`EditorModel.compute` keeps them)."""
         r = self._renderer
-        img = r.render_2d(self.volume, self._tf, self._camera, colormap=self.colormap, **kw)
-        self.vh = r.visibility_histogram_2d(self.volume, self._tf, self._camera, **kw)
+        img = self._run("image", lambda s: r.render(self.volume, self._tf, self._camera,
+                                                     sampling=s, colormap=self.colormap))
+        self.vh = self._run("histogram", lambda s: r.visibility_histogram(
+            self.volume, self._tf, self._camera, sampling=s))
         self.image = _plot.Image(img, background=self.background)
         self.shares = self.vh.component_shares(self._tf)
 
@@ -545,10 +611,11 @@ class Editor2DModel(_Model):
         ``kwargs`` give them; keywords go to :func:`vdtf.optimize`. Returns the result."""
         from ..optimization import optimize
 
-        kw = dict(renderer=self._renderer, bins=self.bins, slices=self.slices,
-                  weights=self.weights, target=self._target)
+        kw = dict(renderer=self._renderer, sampling=self.sampling, weights=self.weights,
+                  target=self._target)
         kw.update(kwargs)
         res = optimize(self.volume, self._tf, self._camera, **kw)
         self.last_result = res
         self.set_tf(res.tf, target=False)
+        self.refine()
         return res

@@ -206,8 +206,13 @@ class TransferFunctionEditor(_Lifetime):
         (see :func:`open_renderer`). A renderer created here is released by :meth:`close`.
     bins : int, optional
         Histogram bins (and TF table size).
-    slices : int, optional
-        View-aligned slices.
+    slices : int or "auto", optional
+        View-aligned slices; ``"auto"`` (default): the plan that meets ``tolerance``, chosen
+        when the view, the sampling or the bells change and kept while a slider moves
+        (:meth:`vdtf.widgets.model.EditorModel.refine` chooses again).
+    tolerance : float, optional
+        Of ``"auto"``: the VH's relative L1 error (default 2e-3) and the image's mean
+        absolute error (default 1e-3) when not given.
     size : (int, int), optional
         Image size ``(width, height)`` in pixels; replaces the camera's.
     colormap : str or array_like, optional
@@ -222,11 +227,11 @@ class TransferFunctionEditor(_Lifetime):
     shading : bool, optional
         Start with the headlight shading of ``render(..., shading=True)`` on (the "shade"
         box; about 3× the render time on llvmpipe, so off by default).
-    integration : {"sampled", "preintegrated", "quadratic"}, optional
+    integration : {"auto", "sampled", "preintegrated", "quadratic"}, optional
         How the image, the VH and the optimizer integrate along the rays (the
         ``integration`` keyword of :meth:`vdtf.Renderer.render`; the "integration" menu).
         ``"preintegrated"`` and ``"quadratic"`` take no rings from narrow bells at few
-        slices.
+        slices; ``"auto"`` (default) lets ``slices="auto"`` choose.
 
     Attributes
     ----------
@@ -315,15 +320,15 @@ class TransferFunctionEditor(_Lifetime):
     >>> ed.close()
     """
 
-    def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=128, slices=128,
+    def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=128, slices="auto",
                  size=(256, 256), colormap=None, background=_plot.DEFAULT_BACKGROUND,
                  weights=(0.5, 0.5, 1.0), region=None, shading=False,
-                 integration="sampled"):
+                 integration="auto", tolerance=None):
         w = _ipywidgets()
         self.model = EditorModel(volume, camera, tf, renderer, bins=bins, slices=slices,
                                  size=size, colormap=colormap, background=background,
                                  weights=weights, region=region, shading=shading,
-                                 integration=integration)
+                                 integration=integration, tolerance=tolerance)
         m = self.model
         self._holding = 0     # >0 inside hold(): redraw once at the end
         self._syncing = 0     # >0 while the sliders follow the TF: ignore their events
@@ -345,7 +350,7 @@ class TransferFunctionEditor(_Lifetime):
                                                       "not change)")
         self.shade.add_class("vdtf-shade")
         self.shade.observe(self._on_shade, names="value")
-        self.integration = w.Dropdown(options=list(INTEGRATIONS), value=m.integration,
+        self.integration = w.Dropdown(options=["auto"] + list(INTEGRATIONS), value=m.integration,
                                       description="integration")
         self.integration.add_class("vdtf-integration")
         self.integration.observe(self._on_integration, names="value")
@@ -895,7 +900,8 @@ class TransferFunctionEditor(_Lifetime):
             region = f" · region {where}: {share:.1%} of the visibility"
         self.status.value = (f"<div style='line-height:1.3'><small>redraw "
                              f"{1000 * self.last_latency:.0f} ms ({parts}, plot "
-                             f"{1000 * t['plot']:.0f}) · {self.backend_description} · visible "
+                             f"{1000 * t['plot']:.0f}) · {_plan_text(m)} · "
+                             f"{self.backend_description} · visible "
                              f"{vh.total / max(1, np.prod(self.size)):.1%} of the image{region}"
                              f"</small></div>")
 
@@ -904,6 +910,18 @@ class TransferFunctionEditor(_Lifetime):
         return (f"TransferFunctionEditor({self.model.tf!r}, camera=azimuth "
                 f"{self.azimuth.value:g}, elevation {self.elevation.value:g}, "
                 f"backend={self.backend_description!r})")
+
+
+def _plan_text(model):
+    """The VH's plan in a few words: slices, integration and the error estimate."""
+    vh = model.vh
+    info = getattr(vh, "info", None) or {}
+    text = f"{info.get('slices')} slices {info.get('integration')}"
+    if info.get("substeps") not in (None, 1):
+        text += f"×{info['substeps']}"
+    if info.get("error_estimate") is not None:
+        text += f" (±{info['error_estimate']:.0e})"
+    return text
 
 
 class TransferFunction2DEditor(_Lifetime):
@@ -925,7 +943,7 @@ class TransferFunction2DEditor(_Lifetime):
     renderer : None, "auto", "gpu", "reference" or a backend
     bins : (int, int)
         ``(Nv, Ng)``.
-    slices : int
+    slices : int or "auto"
     size : (int, int)
     colormap : optional
     background : colour
@@ -952,12 +970,12 @@ class TransferFunction2DEditor(_Lifetime):
     """
 
     def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=(128, 32),
-                 slices=128, size=(256, 256), colormap=None,
-                 background=_plot.DEFAULT_BACKGROUND, weights=(0.5, 0.5, 1.0)):
+                 slices="auto", size=(256, 256), colormap=None,
+                 background=_plot.DEFAULT_BACKGROUND, weights=(0.5, 0.5, 1.0), tolerance=None):
         w = _ipywidgets()
         self.model = Editor2DModel(volume, camera, tf, renderer, bins=bins, slices=slices,
                                    size=size, colormap=colormap, background=background,
-                                   weights=weights)
+                                   weights=weights, tolerance=tolerance)
         self._syncing = 0
         self._closed = False
         W, H = self.size
