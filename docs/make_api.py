@@ -15,10 +15,21 @@ from pathlib import Path
 
 # (module, names or None for its __all__, heading, one-line description of the module)
 SECTIONS = [
-    ("vdtf", ["Volume", "read", "Camera", "GaussianMixture", "PiecewiseLinear", "Box",
-              "Triangle", "Sum", "TransferFunction", "VisibilityHistogram", "Renderer",
-              "ReferenceRenderer", "optimize", "explore"],
+    ("vdtf", ["Volume", "read", "Camera", "Sampling", "GaussianMixture", "PiecewiseLinear",
+              "Box", "Triangle", "Sum", "TransferFunctionBase", "TransferFunction",
+              "GaussianMixture2D", "TransferFunction2D", "HistogramBase", "VisibilityHistogram",
+              "VisibilityHistogram2D", "Renderer", "ReferenceRenderer", "optimize", "explore"],
      "vdtf", "The top-level names (``import vdtf``)."),
+    ("vdtf.sampling", ["Sampling", "VH_TOLERANCE", "IMAGE_TOLERANCE", "INTEGRATIONS",
+                       "SlicePlan", "plan_slices", "prepare", "Preparation", "info_record",
+                       "INFO_KEYS", "check_region", "PixelRegion"], "vdtf.sampling",
+     "How a call integrates: the one plan every layer passes on, the slice plan, the "
+     "preparation both backends share."),
+    ("vdtf.accuracy", None, "vdtf.accuracy",
+     "``slices=\"auto\"``: the plan that meets a tolerance at the least cost."),
+    ("vdtf.adjoint", None, "vdtf.adjoint",
+     "What the oracle and the GPU share of the adjoint (design §4)."),
+    ("vdtf.shading", None, "vdtf.shading", "The headlight model both backends share."),
     ("vdtf.reference", None, "vdtf.reference",
      "The float64 numpy renderer: the oracle for every GPU result."),
     ("vdtf.energy", ["evaluate", "Energy", "Objective"], "vdtf.energy",
@@ -40,8 +51,11 @@ SECTIONS = [
     ("vdtf.datasets", None, "vdtf.datasets", "Built-in volumes and phantoms."),
     ("vdtf.plot", None, "vdtf.plot", "Pictures: the VH of Fig. 1, convergence, images."),
     ("vdtf.widgets", None, "vdtf.widgets", "The Jupyter transfer-function editor."),
-    ("vdtf.backend", None, "vdtf.backend",
-     "The GPU renderer or the numpy reference, as the editor and the command line choose."),
+    ("vdtf.protocol", None, "vdtf.protocol",
+     "What a backend is: the protocol, the shared base, capabilities."),
+    ("vdtf.backend", ["as_backend", "default_backend", "open_renderer", "render",
+                      "visibility_histogram", "BACKEND_CHOICES", "ReferenceFallbackWarning"],
+     "vdtf.backend", "Choosing a backend: ``renderer=\"auto\"`` and its relatives."),
     ("vdtf.interop", None, "vdtf.interop",
      "Transfer functions to and from VTK, pyvista and ParaView."),
     ("vdtf.cli", ["main", "default_tf", "load_volume", "build_parser"], "vdtf.cli",
@@ -63,13 +77,25 @@ def signature(name, obj, method=False):
     params = list(sig.parameters.values())
     if method and params and params[0].name in ("self", "cls"):
         params = params[1:]
+    params = [p.replace(annotation=inspect.Parameter.empty) for p in params]
     sig = sig.replace(parameters=params, return_annotation=inspect.Signature.empty)
     return f"{name}{sig}"
 
 
 def public_methods(cls):
+    """The public methods and properties of ``cls``, its own and those it inherits from vdtf's
+    classes (a backend's public methods are :class:`vdtf.protocol.BackendBase`'s)."""
     out = []
-    for name, member in vars(cls).items():
+    seen = set()
+    members = []
+    for klass in cls.__mro__:
+        if not klass.__module__.startswith("vdtf"):
+            continue
+        for name, member in vars(klass).items():
+            if name not in seen:
+                seen.add(name)
+                members.append((name, member))
+    for name, member in members:
         if name.startswith("_"):
             continue
         if isinstance(member, (staticmethod, classmethod)):
@@ -103,8 +129,8 @@ def render():
                     lines.append(f"  - `{shown}` — {text}")
             elif callable(obj):
                 lines.append(f"- **`{signature(qual, obj)}`** — {summary(obj)}")
-            else:
-                lines.append(f"- **`{qual}`** — {summary(obj) if obj.__doc__ else repr(obj)}")
+            else:  # a constant: its value (a builtin type's docstring says nothing of it)
+                lines.append(f"- **`{qual}`** = `{obj!r}`")
         lines.append("")
     return "\n".join(lines).rstrip() + "\n"
 

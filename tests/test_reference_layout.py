@@ -48,7 +48,7 @@ def test_reference_still_exposes_every_name():
 
 def test_reference_is_a_package_of_submodules():
     assert hasattr(ref, "__path__")
-    for sub in ("geometry", "shading", "forward", "adjoint", "twod", "backend"):
+    for sub in ("geometry", "forward", "adjoint", "twod", "backend"):
         importlib.import_module(f"vdtf.reference.{sub}")
 
 

@@ -59,6 +59,8 @@ _LAZY = {
     "batch": ("vdtf.batch", None),
     "accuracy": ("vdtf.accuracy", None),
     "adjoint": ("vdtf.adjoint", None),
+    "protocol": ("vdtf.protocol", None),
+    "shading": ("vdtf.shading", None),
 }
 
 
@@ -112,9 +114,11 @@ __all__ = [
     "optimize",
     "plot",
     "presets",
+    "protocol",
     "read",
     "reference",
     "sampling",
+    "shading",
     "shares",
     "transfer",
     "transfer2d",

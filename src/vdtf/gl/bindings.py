@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from types import MappingProxyType
 
-from ..reference import AMBIENT, DIFFUSE
+from ..shading import AMBIENT, DIFFUSE
 
 __all__ = ["TEXTURE_UNITS", "STORAGE_BINDINGS", "LOCAL_SIZE", "shader_defines"]
 

@@ -21,7 +21,7 @@ import warnings
 import numpy as np
 
 from ..adjoint import VisibilityGradient, adjoint_weights, dtau_dopacity
-from ..backend import BackendBase, Capabilities
+from ..protocol import BackendBase, Capabilities
 from ..histogram import VisibilityHistogram
 from ..sampling import (bin_table, check_background, check_bins, check_flag,
                         check_min_transmittance, check_skip_threshold, info_record,

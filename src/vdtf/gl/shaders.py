@@ -32,7 +32,7 @@ def shader_names():
 
 @lru_cache(maxsize=None)
 def load_source(name: str) -> str:
-    """The text of shader file ``name`` (e.g. ``"composite.comp"``)."""
+    """The text of shader file ``name`` (e.g. ``"raycast.comp"``)."""
     try:
         return resources.files("vdtf.shaders").joinpath(name).read_text(encoding="utf-8")
     except (FileNotFoundError, IsADirectoryError, OSError) as exc:

@@ -673,7 +673,7 @@ class VolumeTextures:
             When it does not fit the memory budget beside the data texture.
         """
         if self.gradient is None:
-            from ..reference import gradient_field
+            from ..shading import gradient_field
 
             volume = self.sampled(volume)
             nz, ny, nx = volume.shape

@@ -18,7 +18,8 @@ Every name is importable from :mod:`vdtf.reference` itself; the package is laid 
 
 * :mod:`~vdtf.reference.geometry`: the rays in the box, interpolation, :func:`samples` and
   :func:`segments` (with the quadratic pieces);
-* :mod:`~vdtf.reference.shading`: :func:`gradient_field`, :func:`shading_factor`;
+* :mod:`vdtf.shading` (beside the package, shared with the GPU's shaders):
+  :func:`gradient_field`, :func:`shading_factor`;
 * :mod:`~vdtf.reference.forward`: the forward sweep, :func:`visibility_histogram`,
   :func:`render`, :func:`transmittance`;
 * :mod:`~vdtf.reference.adjoint`: :func:`visibility_gradient` and the adjoint sweep, with the
@@ -44,7 +45,7 @@ from .forward import DESCRIPTION, _forward, _info, _pixels, _setup
 from .geometry import (_EMPTY_C, _EMPTY_F, _EMPTY_I, _finite_ends, _interpolate,
                        _monotone_parts, _quadratic, _quadratic_root, _rays_in_box, _stream,
                        samples, segments)
-from .shading import AMBIENT, DIFFUSE, gradient_field, shading_factor
+from ..shading import AMBIENT, DIFFUSE, gradient_field, shading_factor
 from .twod import _forward_2d, _info_2d, _setup_2d, gradient_bins, samples_2d
 
 __all__ = ["render", "visibility_histogram", "visibility_gradient", "transmittance",

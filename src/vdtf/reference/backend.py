@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..backend import BackendBase, Capabilities
+from ..protocol import BackendBase, Capabilities
 from ..sampling import check_skip_threshold
 from ..validation import INTEGRATIONS, check_filtering
 from .adjoint import visibility_gradient

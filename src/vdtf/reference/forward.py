@@ -10,7 +10,7 @@ from ..histogram import VisibilityHistogram
 from ..sampling import (check_background, check_flag, check_min_transmittance, info_record,
                         prepare, resolve_colormap)
 from .geometry import _interpolate, _stream
-from .shading import gradient_field, shading_factor
+from ..shading import gradient_field, shading_factor
 
 __all__ = ["render", "visibility_histogram", "transmittance", "DESCRIPTION"]
 

@@ -13,7 +13,7 @@ from ..sampling import (check_background, check_flag, check_min_transmittance, i
 from .adjoint import _adjoint_sweep
 from .forward import DESCRIPTION, _pixels, visibility_histogram  # noqa: F401 (the doctest's)
 from .geometry import _interpolate, samples
-from .shading import gradient_field, shading_factor
+from ..shading import gradient_field, shading_factor
 
 __all__ = ["visibility_histogram_2d", "visibility_gradient_2d", "render_2d", "samples_2d",
            "gradient_bins"]

@@ -1,4 +1,7 @@
-"""Headlight gradient shading of the reference's colour (``render(..., shading=True)``)."""
+"""The headlight shading model both backends share (``render(..., shading=True)``): the weights
+the GPU shaders receive (:mod:`vdtf.gl.bindings`) and the float64 factor of the reference.
+
+numpy only; it imports nothing of vdtf."""
 
 from __future__ import annotations
 
