@@ -11,29 +11,32 @@ ray (paper eq. 2). Its error against the converged integral depends on how the r
   length: ``substeps`` cuts every piece into equal parts.
 
 Which is cheapest depends on the data, the transfer function, the view and the machine, so
-:func:`choose` measures instead of guessing. It runs each candidate on a *probe* at three
-resolutions ``λ = 1, 2, 4`` (``"sampled"``: 64, 128, 256 slices; the pre-integrations:
-:data:`PIECE_SLICES` slices with 1, 2, 4 substeps). From the differences ``d(λ) = ‖X_λ − X_2λ‖``
-it takes the observed order ``p = log2(d(1)/d(2))`` (clamped to what the method can show,
-:data:`ORDERS`) and, by Richardson's argument (``X_λ = X* + C·λ^−p``), the error of any
-resolution: ``e(λ) = d(2)/(1 − 2^−p)·(2/λ)^p``. The cheapest plan whose predicted error is below
+:func:`choose` measures instead of guessing. It runs each candidate on a *probe* (below) at a
+few resolutions: ``"sampled"`` at 128 and 256 slices (``λ = 2, 4``; its order is 1, as point
+sampling bins whole samples); the pre-integrations at :data:`PIECE_SLICES` slices with 1, 2 and
+4 substeps (``λ = 1, 2, 4``). From the differences ``d(λ) = ‖X_λ − X_2λ‖`` it takes the
+observed order ``p = log2(d(1)/d(2))`` (clamped to what the method can show, :data:`ORDERS`)
+and the error at the finest probe, ``e_4`` (:func:`_finest_error`: Richardson's
+``d(2)/(2^p − 1)`` for the pre-integrations, whose errors are smooth in ``λ``; a
+half-correlated model for point sampling, whose samples jump between bins), and predicts any
+resolution as ``e(λ) = e_4·(4/λ)^p``. The cheapest plan whose predicted error is below
 ``tolerance/``:data:`SAFETY` is run; its ``error_estimate`` is that prediction.
 
 The probe
 ---------
-* **Histograms** are probed on the call's own rays: a third of the pixels in each direction
-  (every third row and column), in two interleaved halves ``A`` and ``B``. The errors of
-  different rays partly cancel in a histogram, so a probe with fewer rays shows more error than
-  the full image has. The two halves separate what they share (the systematic part,
-  ``S_b² ≈ d_A,b·d_B,b`` per bin) from what they do not (the rays' own scatter,
-  ``σ_b² ≈ (d_A,b − d_B,b)²/2``, which falls as ``1/rays``), and the full image's difference is
-  estimated as ``Σ_b sqrt(S_b² + σ_b²·n_half/n_pixels)``.
-* **Images** are probed at a third of the resolution per side (the mean absolute error of a
+* **Histograms** are probed on the call's own rays: every :data:`PROBE_STRIDE`-th row and
+  column. A probe with fewer rays shows more error than the full image has, since the errors of
+  different rays partly cancel in a histogram; for point sampling, whose errors are mostly that
+  scatter, the probe runs in two interleaved halves, and ``L(n) = S + c/√n`` (what the rays
+  share, and their scatter) measured on one half and on both is evaluated at the call's rays
+  (:func:`_histogram_difference`).
+* **Images** are probed at a quarter of the resolution per side (the mean absolute error of a
   pixel does not depend on how many pixels there are).
-* **Cost.** Each probe call is timed; their time per unit of resolution (``Σt/Σλ``, so one
-  noisy call weighs a third), scaled from the probe's rays to the call's, predicts a plan's
-  time on this backend and machine (a pre-integrated piece costs differently on llvmpipe and
-  on a GPU).
+* **Cost.** Each probe call is timed, and a least-squares line through all of them,
+  ``t = a + b_i·work`` (one overhead per call, one rate per integration; the work of a ray is
+  its samples, or its pieces: slab boundaries and voxel planes crossed, times the substeps),
+  predicts a plan's time on this backend and machine at the call's rays (a pre-integrated
+  piece costs differently on llvmpipe and on a GPU).
 * With ``interpolation="linear"``, ``"preintegrated"`` is not probed: ``"quadratic"`` costs one
   interpolation more per piece and converges faster (docs/accuracy.md); with ``"nearest"`` the
   two coincide and ``"preintegrated"`` is probed.
@@ -76,7 +79,7 @@ __all__ = ["choose", "histogram_error", "image_error", "SAFETY", "PROBE_STRIDE",
 SAFETY = 1.25
 #: The probe takes every ``PROBE_STRIDE``-th row and column (histograms) or an image that many
 #: times smaller per side (images), down to :data:`PROBE_MIN_SIDE` pixels a side.
-PROBE_STRIDE = 3
+PROBE_STRIDE = 4
 #: Smallest side of a probe, in pixels (a call smaller than that is probed whole).
 PROBE_MIN_SIDE = 24
 #: The slices of ``"sampled"`` at the probe's first resolution (then ×2, ×4).
@@ -218,6 +221,50 @@ def _histogram_difference(xa1, xb1, xa2, xb2, half_fraction):
     return shared + noise * math.sqrt(half_fraction)
 
 
+def _crossings(volume, camera):
+    """About how many voxel planes a ray crosses: ``Σ_i |f_i|·D/s_i`` for the view direction
+    ``f``, the box's depth ``D`` along it and the spacings ``s`` (the pieces of the
+    pre-integrations beyond the slab boundaries)."""
+    from .sampling import plan_slices
+
+    plan = plan_slices(volume, camera, 1)
+    depth = plan.ds
+    f = np.abs(np.asarray(plan.camera.forward, dtype=np.float64))
+    return float(np.sum(f * depth / np.asarray(volume.spacing, dtype=np.float64)))
+
+
+def _work(integration, slices, substeps, crossings):
+    """The work of one ray under a plan, in the unit its cost rate is measured in: samples for
+    ``"sampled"``, pieces (slab boundaries and voxel planes, each cut ``substeps`` times) for
+    the pre-integrations."""
+    if integration == "sampled":
+        return float(slices)
+    return float((slices + crossings) * substeps)
+
+
+def _cost_model(timings):
+    """``(overhead, {integration: seconds per unit of work})`` by least squares through every
+    probe call, ``t = a + b_i·work`` with one overhead ``a`` per call (the dispatch, the tables,
+    the read-back) shared by all; where the fit fails, no overhead and each rate from its own
+    calls' total."""
+    names = sorted(timings)
+    rows, ts = [], []
+    for j, name in enumerate(names):
+        for work, t in timings[name]:
+            row = [1.0] + [0.0] * len(names)
+            row[1 + j] = work
+            rows.append(row)
+            ts.append(t)
+    try:
+        coef = np.linalg.lstsq(np.array(rows), np.array(ts), rcond=None)[0]
+    except np.linalg.LinAlgError:  # pragma: no cover - a degenerate design
+        coef = None
+    if coef is not None and coef[0] >= 0.0 and np.all(coef[1:] > 0.0):
+        return float(coef[0]), {n: float(c) for n, c in zip(names, coef[1:])}
+    return 0.0, {n: sum(t for _, t in timings[n]) / max(sum(w for w, _ in timings[n]), 1e-300)
+                 for n in names}
+
+
 def _scene_key(volume, tf, camera, sampling, goal, extra):
     params = getattr(tf, "params", None)
     if params is None:
@@ -295,38 +342,55 @@ def choose(run, volume, tf, camera, sampling, goal="histogram", *, render_option
         masks = (mask_a, mask_b)
         ratio = 2.0 * half
     base = sampling.replace(region=None)
-    candidates = {}
+    crossings = _crossings(volume, camera)
+    if masks is not None:
+        both = masks[0] | masks[1]
+        probe_rays = float(both.sum())
+    else:
+        probe_rays = float(probe_cam.size[0] * probe_cam.size[1])
+    full_rays = probe_rays / ratio
+    measured = {}                      # integration -> (p, e4, [(work, seconds), ...])
     for integration in _candidates(integrations, sampling):
-        results, times = [], []
-        for lam in (1, 2, 4):
+        sampled = integration == "sampled"
+        levels = (2, 4) if sampled else (1, 2, 4)
+        results, timing = [], []
+        for lam in levels:
             slices, substeps = _plan_of(integration, lam, base_sub)
             plan = base.replace(slices=slices, integration=integration, substeps=substeps)
             t0 = time.perf_counter()
             if masks is None:
                 results.append(np.asarray(run(probe_cam, plan), dtype=np.float64))
-            else:
+            elif sampled:   # two halves: what the rays share against their scatter
                 results.append(tuple(np.asarray(run(probe_cam, plan.replace(region=m)),
                                                 dtype=np.float64) for m in masks))
-            times.append(time.perf_counter() - t0)
-        if masks is None:
-            d1 = image_error(results[0], results[1])
-            d2 = image_error(results[1], results[2])
+            else:
+                results.append(np.asarray(run(probe_cam, plan.replace(region=both)),
+                                          dtype=np.float64))
+            timing.append((_work(integration, slices, substeps, crossings) * probe_rays,
+                           time.perf_counter() - t0))
+        err = image_error if masks is None else histogram_error
+        if sampled:
+            d1 = None
+            d2 = (err(results[0], results[1]) if masks is None
+                  else _histogram_difference(*results[0], *results[1], half))
+            p = ORDERS["sampled"][0]
         else:
-            d1 = _histogram_difference(*results[0], *results[1], half)
-            d2 = _histogram_difference(*results[1], *results[2], half)
-        p = _fit_order(d1, d2, integration)
-        e4 = _finest_error(d2, p, integration)      # the error at λ = 4
+            d1, d2 = err(results[0], results[1]), err(results[1], results[2])
+            p = _fit_order(d1, d2, integration)
+        measured[integration] = (p, _finest_error(d2, p, integration), timing, (d1, d2))
+    overhead, rates = _cost_model({k: v[2] for k, v in measured.items()})
+    candidates = {}
+    for integration, (p, e4, _, diffs) in measured.items():
         target = tol / SAFETY
         lam = 4.0 * (e4 / target) ** (1.0 / p) if e4 > 0.0 else 0.0
         slices, substeps = _plan_of(integration, max(lam, 1.0 / 64.0), base_sub)
         lam_plan = _resolution_of(integration, slices, substeps, base_sub)
-        err = e4 * (4.0 / lam_plan) ** p
-        # the time per unit of resolution, from all three probe calls, scaled to the call's rays
-        cost = sum(times) / 7.0 * lam_plan / ratio
+        cost = overhead + rates[integration] * _work(integration, slices, substeps,
+                                                     crossings) * full_rays
         candidates[integration] = {"order": float(p), "slices": slices, "substeps": substeps,
-                                   "error_estimate": float(err),
+                                   "error_estimate": float(e4 * (4.0 / lam_plan) ** p),
                                    "seconds_estimate": float(cost),
-                                   "probe_differences": (float(d1), float(d2))}
+                                   "probe_differences": diffs}
     best = min(candidates, key=lambda k: candidates[k]["seconds_estimate"])
     pick = candidates[best]
     plan = sampling.replace(slices=pick["slices"], integration=best,
