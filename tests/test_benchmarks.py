@@ -157,3 +157,22 @@ def test_filter_speed_times_both_filtered_copies(tmp_path, gl_context):
     assert all(float(row[f"{k} ms"]) > 0 for k in ("shader", "pairs", "3-D"))
     assert 0 < float(row["pairs max diff"]) < 0.02 and 0 < float(row["3-D max diff"]) < 0.03
     assert (tmp_path / "filter_speed.png").stat().st_size > 0
+
+
+def test_auto_accuracy_tabulates_auto_against_every_fixed_plan(tmp_path, gl_context):
+    text = _run("auto_accuracy.py", "--datasets", "tooth", "--toy", "--size", "20",
+                "--tolerances", "1e-2", "--views", "30,20", "--output", str(tmp_path))
+    assert "auto's plan" in text and "achieved error over 1.5× the tolerance" in text
+    with open(tmp_path / "auto_accuracy.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["case"] for r in rows} == {"tooth narrow 30,20", "tooth wide 30,20"}
+    for r in rows:   # the error is measured against the converged VH, and auto meets it
+        assert float(r["auto_error"]) <= 1.5 * float(r["tolerance"]), r
+    assert (tmp_path / "auto_accuracy.png").stat().st_size > 0
+
+
+def test_demo_accuracy_compares_the_demo_with_a_converged_render(tmp_path, gl_context):
+    text = _run("demo_accuracy.py", "--size", "24", "--converged", "256", "--output",
+                str(tmp_path))
+    assert "after.png" in text and "its plans" in text
+    assert (tmp_path / "converged_after.png").stat().st_size > 0
