@@ -9,7 +9,10 @@ along each piece, through its middle. The images are compared with point samplin
 ``--converged`` slices (4096 by default), the converged image: the error is the mean absolute
 difference of the premultiplied RGBA over all pixels, and the RMS.
 
-Writes ``tooth_rings.png``: the four renderings, with a crop of the enamel under each.
+The fifth image is the default (``slices="auto"``: the plan that keeps the image within 1e-3
+mean absolute of the converged one, :mod:`vdtf.accuracy`).
+
+Writes ``tooth_rings.png``: the five renderings, with a crop of the enamel under each.
 
 Run from the repository root::
 
@@ -62,26 +65,34 @@ def main(argv=None):
                                        **kw),
         "quadratic": engine.render(vol, NARROW, cam, slices=args.slices,
                                    integration="quadratic", substeps=args.substeps, **kw),
+        "default": engine.render(vol, NARROW, cam, **kw),     # slices="auto", the default
         "converged": engine.render(vol, NARROW, cam, slices=args.converged, **kw),
     }
+    info = getattr(images["default"], "info", {})
+    plan = f"{info.get('integration')} {info.get('slices')}" + (
+        f"×{info['substeps']}" if info.get("substeps", 1) > 1 else "")
     errs = {k: image_errors(images[k], images["converged"])
-            for k in ("sampled", "preintegrated", "quadratic")}
+            for k in ("sampled", "preintegrated", "quadratic", "default")}
     for k, (mae, rms) in errs.items():
-        print(f"{k:>14} at {args.slices} slices: mean |error| {mae:.2e}, RMS {rms:.2e} "
+        where = f"the default ({plan})" if k == "default" else f"at {args.slices} slices"
+        print(f"{k:>14} {where}: mean |error| {mae:.2e}, RMS {rms:.2e} "
               f"against {args.converged} point-sampled slices")
 
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(16, 8.6), dpi=100, facecolor="black")
+    names = ("sampled", "preintegrated", "quadratic", "default", "converged")
+    n = len(names)
+    fig = Figure(figsize=(20, 8.6), dpi=100, facecolor="black")
     h = args.size
     y0, y1, x0, x1 = int(0.12 * h), int(0.42 * h), int(0.3 * h), int(0.6 * h)   # the enamel
     titles = {"sampled": f"point sampling, {args.slices} slices",
               "preintegrated": f"pre-integrated, {args.slices} slices",
               "quadratic": f"quadratic, {args.slices} slices",
+              "default": f"the default, slices='auto': {plan}",
               "converged": f"point sampling, {args.converged} slices"}
-    for k, name in enumerate(("sampled", "preintegrated", "quadratic", "converged")):
+    for k, name in enumerate(names):
         rgb = vdtf.plot.composite(images[name], (0, 0, 0))
-        ax = fig.add_axes([k / 4 + 0.005, 0.36, 1 / 4 - 0.01, 0.56])
+        ax = fig.add_axes([k / n + 0.005, 0.36, 1 / n - 0.01, 0.56])
         ax.imshow(rgb, interpolation="nearest")
         ax.add_patch(matplotlib.patches.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False,
                                                   edgecolor="white", lw=0.8))
@@ -92,7 +103,7 @@ def main(argv=None):
         else:
             sub += "\n(the converged image)"
         ax.set_title(sub, color="white", fontsize=10)
-        ax = fig.add_axes([k / 4 + 0.02, 0.01, 1 / 4 - 0.04, 0.33])
+        ax = fig.add_axes([k / n + 0.02, 0.01, 1 / n - 0.04, 0.33])
         ax.imshow(rgb[y0:y1, x0:x1], interpolation="nearest")
         ax.set_axis_off()
     fig.suptitle("tooth, narrow bells (σ = 0.015): rings from point sampling, gone with "
