@@ -24,10 +24,11 @@ resolution as ``e(λ) = e_4·(4/λ)^p``. The cheapest plan whose predicted error
 
 The probe
 ---------
-* **Histograms** are probed on the call's own rays: every :data:`PROBE_STRIDE`-th row and
-  column. A probe with fewer rays shows more error than the full image has, since the errors of
-  different rays partly cancel in a histogram; for point sampling, whose errors are mostly that
-  scatter, the probe runs in two interleaved halves, and ``L(n) = S + c/√n`` (what the rays
+* **Histograms** are probed on the same view at a quarter of the resolution per side (its
+  time scales with its rays; with a ``region``, on the region's own rays, every
+  :data:`PROBE_STRIDE`-th row and column). A probe with fewer rays shows more error than the
+  full image has, since the errors of different rays partly cancel in a histogram, so every
+  probe runs in two interleaved halves of its pixels, and ``L(n) = S + c/√n`` (what the rays
   share, and their scatter) measured on one half and on both is evaluated at the call's rays
   (:func:`_histogram_difference`).
 * **Images** are probed at a quarter of the resolution per side (the mean absolute error of a
@@ -175,9 +176,10 @@ def _fit_order(d1, d2, integration):
     return min(max(p, lo), hi)
 
 
-def _probe_masks(size, region):
-    """Two interleaved boolean ``(H, W)`` masks of the probe's pixels, inside ``region``, and
-    the fraction of the call's pixels each holds."""
+def _probe_masks(size, region, stride=None):
+    """Two interleaved boolean ``(H, W)`` masks of the probe's pixels (every ``stride``-th row
+    and column, default :data:`PROBE_STRIDE`), inside ``region``, and the fraction of the
+    region's pixels each holds."""
     from .sampling import check_region
 
     w, h = size
@@ -186,7 +188,8 @@ def _probe_masks(size, region):
     if reg is not None:
         base[:] = False
         base.reshape(-1)[reg.pixels(size)] = True
-    stride = PROBE_STRIDE if min(w, h) >= PROBE_MIN_SIDE * PROBE_STRIDE else 1
+    if stride is None:
+        stride = PROBE_STRIDE if min(w, h) >= PROBE_MIN_SIDE * PROBE_STRIDE else 1
     grid = np.zeros((h, w), dtype=bool)
     grid[stride // 2::stride, stride // 2::stride] = True
     probe = base & grid
@@ -330,13 +333,22 @@ def choose(run, volume, tf, camera, sampling, goal="histogram", *, render_option
         return plan, AutoReport(report, cached=True)
     t_all = time.perf_counter()
     base_sub = 1 if sampling.substeps is None else sampling.substeps
+    w, h = camera.size
+    side = lambda n: min(n, max(PROBE_MIN_SIDE, int(round(n / PROBE_STRIDE))))  # noqa: E731
+    small = camera.with_size((side(w), side(h)))
     if goal == "image":
-        w, h = camera.size
-        side = lambda n: min(n, max(PROBE_MIN_SIDE, int(round(n / PROBE_STRIDE))))  # noqa: E731
-        probe_cam = camera.with_size((side(w), side(h)))
-        ratio = (probe_cam.size[0] * probe_cam.size[1]) / float(w * h)
-        masks = None
+        probe_cam, masks = small, None
+        ratio = (small.size[0] * small.size[1]) / float(w * h)
+    elif sampling.region is None:
+        # the same view at a quarter of the resolution per side (its time scales with its
+        # rays), in two interleaved halves of its pixels
+        probe_cam = small
+        mask_a, mask_b, _ = _probe_masks(small.size, None, stride=1)
+        masks = (mask_a, mask_b)
+        half = (mask_a.sum()) / float(w * h)
+        ratio = 2.0 * half
     else:
+        # a region: its own rays, every PROBE_STRIDE-th row and column of them
         probe_cam = camera
         mask_a, mask_b, half = _probe_masks(camera.size, sampling.region)
         masks = (mask_a, mask_b)
@@ -360,22 +372,22 @@ def choose(run, volume, tf, camera, sampling, goal="histogram", *, render_option
             t0 = time.perf_counter()
             if masks is None:
                 results.append(np.asarray(run(probe_cam, plan), dtype=np.float64))
-            elif sampled:   # two halves: what the rays share against their scatter
+            else:           # two halves: what the rays share against their scatter
                 results.append(tuple(np.asarray(run(probe_cam, plan.replace(region=m)),
                                                 dtype=np.float64) for m in masks))
-            else:
-                results.append(np.asarray(run(probe_cam, plan.replace(region=both)),
-                                          dtype=np.float64))
             timing.append((_work(integration, slices, substeps, crossings) * probe_rays,
                            time.perf_counter() - t0))
         err = image_error if masks is None else histogram_error
+        if masks is None:
+            diffs = [err(results[i], results[i + 1]) for i in range(len(levels) - 1)]
+        else:
+            diffs = [_histogram_difference(*results[i], *results[i + 1], half)
+                     for i in range(len(levels) - 1)]
         if sampled:
-            d1 = None
-            d2 = (err(results[0], results[1]) if masks is None
-                  else _histogram_difference(*results[0], *results[1], half))
+            d1, d2 = None, diffs[0]
             p = ORDERS["sampled"][0]
         else:
-            d1, d2 = err(results[0], results[1]), err(results[1], results[2])
+            d1, d2 = diffs
             p = _fit_order(d1, d2, integration)
         measured[integration] = (p, _finest_error(d2, p, integration), timing, (d1, d2))
     overhead, rates = _cost_model({k: v[2] for k, v in measured.items()})
