@@ -23,6 +23,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import array_shapes, arrays
 
 import vdtf
+import vdtf.backend
+import vdtf.batch
 import vdtf.interop
 import vdtf.plot
 import vdtf.transfer
@@ -161,6 +163,35 @@ def _positions(v):
     return _real_numbers(v)
 
 
+def _bins_any(v):
+    """1D bins (an integer) or 2D bins (a pair of integers)?"""
+    if _is_int(v):
+        return True
+    if isinstance(v, np.ndarray):
+        if v.ndim != 1:
+            return None                       # the shape of a bin pair: not clear-cut
+        items = list(v)
+    elif isinstance(v, (tuple, list)):
+        items = list(v)
+    else:
+        return False
+    if all(_is_int(x) for x in items):
+        return True                           # integers, perhaps not two of them
+    return None if len(items) != 2 else False
+
+
+def _slices(v):
+    """A slice count or a name ("auto")?"""
+    return True if isinstance(v, str) else _is_int(v)
+
+
+def _backend(v):
+    """A backend name (a backend object, class or factory is not clear-cut here)?"""
+    if isinstance(v, str):
+        return True
+    return None if callable(v) or hasattr(v, "visibility_histogram") else False
+
+
 CLASSIFY = {
     "int": _is_int,
     "real": _is_real,
@@ -174,6 +205,10 @@ CLASSIFY = {
     "text": lambda v: isinstance(v, (str, bytes, bytearray)),
     "mapping": lambda v: isinstance(v, dict),
     "colour": lambda v: True if isinstance(v, str) else _real_numbers(v),
+    "bins": _bins_any,
+    "slices": _slices,
+    "backend": _backend,
+    "sampling": lambda v: isinstance(v, vdtf.Sampling),
 }
 
 _CAMERA = {"projection": "choice", "fov": "real", "size": "size", "height": "real?"}
@@ -206,12 +241,27 @@ POLICY = {
     "plot.composite": {"image": "array", "background": "colour"},
     "interop.to_paraview_json": {"bins": "int", "name": "str"},
     "GaussianMixture2D": {"means": "array", "sigmas": "array", "amplitudes": "array"},
+    "Sampling": {"bins": "bins?", "slices": "slices", "tolerance": "real?",
+                 "integration": "choice", "substeps": "int?", "interpolation": "choice",
+                 "opacity_unit": "real?", "skip_threshold": "real", "histogram_method": "str",
+                 "min_transmittance": "real"},
+    "backend.as_backend": {"renderer": "backend"},
+    "energy.evaluate": {"sampling": "sampling?"},
+    "optimize": {"tolerance": "real?"},
+    "reference.ReferenceRenderer.visibility_histogram": {"method": "str"},
+}
+# The same for the GL renderer's methods (GL_CASES below; the tests that take the ``renderer``
+# fixture are marked ``gl``).
+GL_POLICY = {
+    "visibility_histogram": {"method": "str"},
+    "visibility_histogram_2d": {"method": "str"},
+    "render": {"method": "str"},
 }
 
 
-def _expected_error(case, arg, value):
+def _expected_error(case, arg, value, policy=POLICY):
     """The exception the policy asks for if the call fails, or None where it does not say."""
-    kind = POLICY.get(case, {}).get(arg)
+    kind = policy.get(case, {}).get(arg)
     if kind is None or (kind.endswith("?") and value is None):
         return None
     right = CLASSIFY[kind.rstrip("?")](value)
@@ -219,6 +269,20 @@ def _expected_error(case, arg, value):
 
 
 # ---------------------------------------------------------------------- numpy-side API
+def _as_backend(renderer):
+    """``vdtf.backend.as_backend`` on the names and objects that open no GL context (``"auto"``,
+    its old spelling ``None`` and ``"gpu"`` make a renderer: test_backend.py covers them), with
+    what it made released."""
+    if renderer is None or (isinstance(renderer, str) and renderer in ("auto", "gpu")):
+        assume(False)
+    backend, owned = vdtf.backend.as_backend(renderer, shared=False)
+    if owned:
+        backend.release()
+
+
+REFERENCE = vdtf.ReferenceRenderer()
+
+
 def _cases():
     vol = _vol()
     return {
@@ -292,12 +356,24 @@ def _cases():
         "energy.evaluate": (
             vdtf.energy.evaluate,
             dict(volume=vol, tf=TF, camera=CAM, target=None, importance=None,
-                 weights=(0.5, 0.5, 1.0), bounds=None, gradient="adjoint", bins=8, slices=4),
+                 weights=(0.5, 0.5, 1.0), bounds=None, gradient="adjoint", bins=8, slices=4,
+                 sampling=None),
             {}),
         "optimize": (
             vdtf.optimize,
             dict(volume=vol, tf0=TF, camera=CAM, weights=(0.5, 0.5, 1.0), method="cg",
-                 gradient="adjoint", options={"maxiter": 1}, bins=8, slices=4), {}),
+                 gradient="adjoint", options={"maxiter": 1}, bins=8, slices=4, tolerance=None),
+            {}),
+        "Sampling": (vdtf.Sampling, dict(bins=None, slices="auto", tolerance=None,
+                                         integration="auto", substeps=None,
+                                         interpolation="linear", opacity_unit=None,
+                                         skip_threshold=0.0, histogram_method="auto",
+                                         min_transmittance=1e-6, region=None), {}),
+        "backend.as_backend": (_as_backend, dict(renderer="reference"), {}),
+        "reference.ReferenceRenderer.visibility_histogram": (
+            lambda volume, tf, camera, **kw: REFERENCE.visibility_histogram(volume, tf, camera,
+                                                                            **kw),
+            dict(volume=vol, tf=TF, camera=CAM, bins=8, slices=4, method="auto"), {}),
         "explore": (
             vdtf.explore,
             dict(volume=vol, tf=TF, camera=CAM, parameter=0, direction=1, step=None,
@@ -385,6 +461,51 @@ def test_policy_on_the_examples_of_issue_9(case, arg, value, error):
     fn, base, _ = CASES[case]
     with pytest.raises(error, match=arg):
         fn(**dict(base, **{arg: value}))
+
+
+@pytest.mark.parametrize("case, arg, value, error", [
+    ("Sampling", "slices", "many", ValueError),
+    ("Sampling", "slices", 2.5, TypeError),
+    ("Sampling", "slices", 0, ValueError),
+    ("Sampling", "tolerance", "x", TypeError),
+    ("Sampling", "tolerance", 1e-9, ValueError),
+    ("Sampling", "bins", "8", TypeError),
+    ("Sampling", "bins", (8, 4, 2), ValueError),
+    ("Sampling", "integration", 3, TypeError),
+    ("Sampling", "integration", "exact", ValueError),
+    ("Sampling", "substeps", 1.5, TypeError),
+    ("Sampling", "substeps", 0, ValueError),
+    ("Sampling", "interpolation", None, TypeError),
+    ("Sampling", "opacity_unit", -1.0, ValueError),
+    ("Sampling", "skip_threshold", "0", TypeError),
+    ("Sampling", "skip_threshold", 1.0, ValueError),
+    ("Sampling", "histogram_method", 3, TypeError),
+    ("Sampling", "min_transmittance", True, TypeError),
+    ("backend.as_backend", "renderer", "vulkan", ValueError),
+    ("backend.as_backend", "renderer", object(), TypeError),
+    ("energy.evaluate", "sampling", "x", TypeError),
+    ("optimize", "tolerance", -1, ValueError),
+    ("optimize", "tolerance", "x", TypeError),
+    ("reference.ReferenceRenderer.visibility_histogram", "method", 3, TypeError),
+    ("reference.ReferenceRenderer.visibility_histogram", "method", "scatter", ValueError),
+])
+def test_policy_on_the_entry_points_of_one_sampling(case, arg, value, error):
+    # Sampling's fields, as_backend, sampling=, tolerance= and a backend's method=: the
+    # classifier asks for the policy's exception, and the call raises it
+    assert _expected_error(case, arg, value) is error
+    fn, base, _ = CASES[case]
+    with pytest.raises(error, match=arg):
+        fn(**dict(base, **{arg: value}))
+
+
+@pytest.mark.parametrize("workers, error", [("2", TypeError), (2.5, TypeError),
+                                            (True, TypeError), (0, ValueError),
+                                            (-1, ValueError)])
+def test_policy_on_batch_workers(workers, error):
+    # refused before any cluster is made (a valid value would start one, so no fuzzing here)
+    assert (ValueError if CLASSIFY["int"](workers) else TypeError) is error
+    with pytest.raises(error, match="workers"):
+        vdtf.batch.histograms_many(_vol(), TF, CAM, workers=workers, progress=False)
 
 
 @given(shape=array_shapes(min_dims=0, max_dims=5, min_side=0, max_side=4),
@@ -475,9 +596,23 @@ def test_gl_bad_arguments_are_refused_clearly(renderer, case, data):
     def fn(volume, tf, camera, **kw):
         return method(volume, tf, camera, **kw)
 
-    _call(fn, kwargs, arg, aliases.get(arg, ()))
+    _call(fn, kwargs, arg, aliases.get(arg, ()), _expected_error(case, arg, value, GL_POLICY))
     assert renderer.ctx.error == "GL_NO_ERROR"
     _bounded(renderer)
+
+
+@pytest.mark.parametrize("case", sorted(GL_POLICY))
+@pytest.mark.parametrize("value, error", [(3, TypeError), (2.5, TypeError),
+                                          ("magic", ValueError)])
+def test_gl_policy_on_the_method(renderer, case, value, error):
+    # a method that is not a string is a TypeError, an unknown name a ValueError (as on the
+    # reference backend, test_policy_on_the_entry_points_of_one_sampling)
+    assert _expected_error(case, "method", value, GL_POLICY) is error
+    name, base, _ = GL_CASES[case]
+    tf = TF2 if case.endswith("_2d") else TF
+    with pytest.raises(error, match="method"):
+        getattr(renderer, name)(_vol(), tf, CAM, **dict(base, method=value))
+    assert renderer.ctx.error == "GL_NO_ERROR"
 
 
 @st.composite

@@ -366,3 +366,149 @@ def test_validation_imports_numpy_only():
     top |= {node.module.split(".")[0] for node in tree.body
             if isinstance(node, ast.ImportFrom) and node.module and not node.level}
     assert top <= {"math", "numbers", "os", "numpy", "__future__"}
+
+
+# ---------------------------------------------------------------------- one home
+# The check_* functions that are defined outside vdtf.validation, each for a reason; every other
+# module takes its checks from vdtf.validation (an import or ``check_x = validation.check_x``).
+OWN_HOME = {
+    # builds a PixelRegion (the pixels of one image size), which sampling.py defines
+    "sampling.check_region",
+    # the check of the Sampling class defined beside it (sampling.py is not numpy-only
+    # validation: it needs the class to build merged values)
+    "sampling.check_sampling",
+    # binds the energy's own default for None, start_bounds (vdtf.validation.check_bounds does
+    # the checking)
+    "energy.check_bounds",
+    # builds a VisibilityTarget from the component shares of a mixture (vdtf.shares)
+    "shares.check_visibility_target",
+    # merges the optimizer's DEFAULT_OPTIONS and warns with scipy's OptimizeWarning
+    "optimization._optimize.check_options",
+    # a transfer function's colormap attribute: matplotlib Colormaps and the TF's colour tables
+    "transfer.check_colormap",
+}
+
+
+CAM = vdtf.Camera.orbit(size=(4, 4))
+
+
+def _module_name(path):
+    return ".".join(path.relative_to(SRC).with_suffix("").parts)
+
+
+def test_every_check_lives_in_validation():
+    defined, aliases = set(), []
+    for path in sorted(SRC.rglob("*.py")):
+        module = _module_name(path)
+        if module == "validation":
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) \
+                    and node.name.startswith("check_"):
+                defined.add(f"{module}.{node.name}")
+        for node in tree.body:                 # check_x = ...: a re-export of validation's
+            if isinstance(node, ast.Assign):
+                for target in node.targets:
+                    if isinstance(target, ast.Name) and target.id.startswith("check_"):
+                        aliases.append((module, target.id, node.value))
+    assert defined - OWN_HOME == set(), "checks defined outside vdtf.validation"
+    assert OWN_HOME <= defined, OWN_HOME - defined        # the list stays short and true
+    for module, name, value in aliases:
+        assert isinstance(value, ast.Attribute) and isinstance(value.value, ast.Name) \
+            and value.value.id == "validation" and value.attr == name, (module, name)
+
+
+def test_moved_checks_are_the_same_objects():
+    from vdtf import batch, energy
+    from vdtf.gl import textures
+    from vdtf.reference import backend as reference_backend
+
+    for name in ("check_weights", "check_gradient", "check_tf", "check_cameras", "check_fit",
+                 "check_context", "GRADIENTS", "FIT_CHOICES", "CONTEXT_FLOOR",
+                 "CONTEXT_MIN_SHARE"):
+        assert getattr(energy, name) is getattr(v, name), name
+        assert name in energy.__all__
+    for name in ("check_memory_budget", "check_on_large", "check_data_layout", "ON_LARGE",
+                 "DATA_LAYOUTS"):
+        assert getattr(textures, name) is getattr(v, name), name
+        assert name in textures.__all__
+    assert reference_backend._FILTERINGS is v.FILTERINGS
+    assert vdtf.reference._FILTERINGS is v.FILTERINGS
+    # energy.check_bounds: validation's with the energy's default
+    tf = vdtf.GaussianMixture([0.5], [0.1], [0.5])
+    lo, hi = energy.check_bounds(None, tf)
+    np.testing.assert_array_equal(lo, energy.start_bounds(tf)[0])
+    np.testing.assert_array_equal(hi, energy.start_bounds(tf)[1])
+    np.testing.assert_array_equal(v.check_bounds([(0, 1)] * 3, tf)[1], np.ones(3))
+    assert batch._check_positive_int(None, "workers") is None
+    assert batch._check_positive_int(np.int64(3), "workers") == 3
+
+
+@pytest.mark.parametrize("call, error, words", [
+    (lambda: v.check_weights("abc"), TypeError, "weights must be three numbers"),
+    (lambda: v.check_weights(("1", "1", "1")), TypeError, "weights"),
+    (lambda: v.check_weights([True, True, True]), TypeError, "weights"),
+    (lambda: v.check_weights((1, 1)), ValueError, "three numbers"),
+    (lambda: v.check_weights((1, -1, 1)), ValueError, ">= 0"),
+    (lambda: v.check_weights((0, 0, 0)), ValueError, "not all be zero"),
+    (lambda: v.check_gradient(3), TypeError, "gradient"),
+    (lambda: v.check_gradient("exact"), ValueError, "or None for no gradient"),
+    (lambda: v.check_tf("tf"), TypeError, "tf must be a vdtf TransferFunction"),
+    (lambda: v.check_cameras(42), TypeError, "camera must be a vdtf.Camera or a sequence"),
+    (lambda: v.check_cameras("front"), TypeError, "camera"),
+    (lambda: v.check_cameras([]), ValueError, "empty"),
+    (lambda: v.check_cameras([CAM, 3]), TypeError, r"camera\[1\]"),
+    (lambda: v.check_cameras([CAM], view_weights="1"), TypeError, "view_weights"),
+    (lambda: v.check_cameras([CAM], view_weights=[1, 2]), ValueError, "one weight per view"),
+    (lambda: v.check_cameras([CAM, CAM], view_weights=[0, 0]), ValueError, "not all 0"),
+    (lambda: v.check_views([[CAM], "x"], sets=True), TypeError, r"cameras\[1\]"),
+    (lambda: v.check_views([[]], sets=True), TypeError, r"cameras\[0\]"),
+    (lambda: v.check_fit("peaks", TF), ValueError, "fit must be one of"),
+    (lambda: v.check_fit([1, 0, 1], TF), TypeError, "boolean mask"),
+    (lambda: v.check_fit([[True], [True, False]], TF), TypeError, "fit"),
+    (lambda: v.check_fit(np.ones(2, bool), TF), ValueError, "one entry per parameter"),
+    (lambda: v.check_context("yes"), ValueError, "context"),
+    (lambda: v.check_context(True), TypeError, "context"),
+    (lambda: v.check_context(0.5), ValueError, "context"),
+    (lambda: v.check_bounds(3, TF), TypeError, "bounds"),
+    (lambda: v.check_bounds((["a"] * 3, [1] * 3), TF), TypeError, "bounds"),
+    (lambda: v.check_bounds((np.zeros(2), np.ones(2)), TF), ValueError, "bounds must give"),
+    (lambda: v.check_bounds((np.ones(3), np.zeros(3)), TF), ValueError, "lo > hi"),
+    (lambda: v.check_bounds((np.nan, 1), TF), ValueError, "NaN"),
+    (lambda: v.check_memory_budget("1GB"), TypeError, "memory_budget"),
+    (lambda: v.check_memory_budget(0), ValueError, "memory_budget"),
+    (lambda: v.check_on_large(1), TypeError, "on_large"),
+    (lambda: v.check_on_large("crash"), ValueError, "on_large"),
+    (lambda: v.check_data_layout(None), TypeError, "data_layout"),
+    (lambda: v.check_data_layout("tiled"), ValueError, "data_layout"),
+    (lambda: v.check_int("2", "workers", minimum=1, allow_none=True), TypeError,
+     "workers must be an integer >= 1 or None"),
+    (lambda: v.check_int(0, "workers", minimum=1, allow_none=True), ValueError, "workers"),
+    (lambda: v.check_items(5, "volumes", what="paths", one="path"), TypeError, "volumes"),
+    (lambda: v.check_items(np.array(3), "volumes", what="paths", one="path"), TypeError,
+     "volumes"),
+    (lambda: v.check_keywords({"nope": 1}, ("bins",), "f"), TypeError, r"f\(\) got unexpected"),
+])
+def test_moved_checks_follow_the_policy(call, error, words):
+    with pytest.raises(error, match=words):
+        call()
+
+
+def test_method_checks_follow_the_policy():
+    # a backend's method that is not a string: TypeError (it was a ValueError); an unknown
+    # name: ValueError
+    from vdtf import batch
+    from vdtf.reference import _check_method
+
+    assert _check_method(None) == _check_method("auto") == "reference"
+    with pytest.raises(TypeError, match="method"):
+        _check_method(3)
+    with pytest.raises(ValueError, match="has only method='reference'"):
+        _check_method("scatter")
+    with pytest.raises(TypeError, match="workers"):
+        batch._check_positive_int("2", "workers")
+    with pytest.raises(TypeError, match="workers"):
+        batch._check_positive_int(2.0, "workers")
+    with pytest.raises(ValueError, match="workers"):
+        batch._check_positive_int(0, "workers")

@@ -470,6 +470,7 @@ def _cell(value):
 
 def _check_volumes(volumes):
     """``[(spec, label), ...]`` from paths, Volumes or a glob string."""
+    from .validation import check_items, describe
     from .volume import Volume
 
     if isinstance(volumes, (str, os.PathLike)):
@@ -484,14 +485,8 @@ def _check_volumes(volumes):
     elif isinstance(volumes, Volume):
         items = [volumes]
     else:
-        try:
-            items = list(volumes)
-        except TypeError:
-            raise TypeError(f"volumes must be a sequence of paths or Volumes, or a glob string, "
-                            f"got {type(volumes).__name__}") from None
-    if not items:
-        raise ValueError("volumes must hold at least one path or Volume, got an empty "
-                         "sequence")
+        items = check_items(volumes, "volumes", one="path or Volume",
+                            what="a sequence of paths or Volumes, or a glob string")
     out = []
     for i, v in enumerate(items):
         if isinstance(v, (str, os.PathLike)):
@@ -499,34 +494,16 @@ def _check_volumes(volumes):
         elif isinstance(v, Volume):
             out.append((v, v.name or f"volume[{i}]"))
         else:
-            raise TypeError(f"volumes[{i}] must be a path or a vdtf.Volume, got "
-                            f"{type(v).__name__}")
+            raise TypeError(f"volumes[{i}] must be a path or a vdtf.Volume, got {describe(v)}")
     return out
 
 
 def _check_cameras(cameras, sets=False):
-    """A list of views: Cameras, or (with ``sets``) also lists of Cameras optimized jointly."""
-    from .camera import Camera
+    """A list of views: Cameras, or (with ``sets``) also lists of Cameras optimized jointly
+    (:func:`vdtf.validation.check_views`)."""
+    from .validation import check_views
 
-    if isinstance(cameras, Camera):
-        return [cameras]
-    try:
-        cams = list(cameras)
-    except TypeError:
-        raise TypeError(f"cameras must be a Camera or a sequence of Cameras, got "
-                        f"{type(cameras).__name__}") from None
-    if not cams:
-        raise ValueError("cameras must hold at least one Camera, got an empty sequence")
-    for i, c in enumerate(cams):
-        if sets and isinstance(c, (list, tuple)):
-            if not c or not all(isinstance(ci, Camera) for ci in c):
-                raise TypeError(f"cameras[{i}] must be a vdtf.Camera or a non-empty list of "
-                                f"Cameras (views optimized together), got {c!r}")
-            cams[i] = list(c)
-        elif not isinstance(c, Camera):
-            what = "a vdtf.Camera or a list of Cameras" if sets else "a vdtf.Camera"
-            raise TypeError(f"cameras[{i}] must be {what}, got {type(c).__name__}")
-    return cams
+    return check_views(cameras, sets)
 
 
 def _camera_dict(camera):
@@ -536,12 +513,12 @@ def _camera_dict(camera):
 
 
 def _check_tf(tf, name):
+    """The JSON of ``tf``, a 1D transfer function (what travels to the workers)."""
     from .transfer import TransferFunction
+    from .validation import check_instance
 
-    if not isinstance(tf, TransferFunction):
-        raise TypeError(f"{name} must be a vdtf.TransferFunction (e.g. GaussianMixture), got "
-                        f"{type(tf).__name__}")
-    return tf.to_json()
+    return check_instance(tf, name, TransferFunction,
+                          what="a vdtf.TransferFunction (e.g. GaussianMixture)").to_json()
 
 
 def _check_renderer(renderer):
@@ -565,10 +542,11 @@ def _check_renderer(renderer):
 
 
 def _check_output(output):
-    if output is None:
+    from .validation import check_instance
+
+    if check_instance(output, "output", (str, os.PathLike), what="a folder path",
+                      allow_none=True) is None:
         return None
-    if not isinstance(output, (str, os.PathLike)):
-        raise TypeError(f"output must be a folder path or None, got {type(output).__name__}")
     path = Path(output)
     if path.exists() and not path.is_dir():
         raise ValueError(f"output {str(path)!r} exists and is not a folder")
@@ -584,18 +562,16 @@ def _check_output(output):
 
 
 def _check_positive_int(value, name):
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer or None, got {value!r}")
-    return int(value)
+    """``None`` or an integer >= 1 (:func:`vdtf.validation.check_int`)."""
+    from .validation import check_int
+
+    return check_int(value, name, minimum=1, allow_none=True)
 
 
 def _check_keywords(keywords, allowed, function):
-    unknown = [k for k in keywords if k not in allowed]
-    if unknown:
-        raise TypeError(f"{function}() got unexpected keyword(s) {', '.join(unknown)} (known: "
-                        f"{', '.join(allowed)})")
+    from .validation import check_keywords
+
+    check_keywords(keywords, allowed, function)
 
 
 def _optimize_keywords():

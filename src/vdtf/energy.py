@@ -46,7 +46,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .sampling import bin_table
-from .validation import check_bins, check_choice, check_instance, check_real, describe
+from . import validation
+from .validation import (CONTEXT_FLOOR, CONTEXT_MIN_SHARE, FIT_CHOICES, GRADIENTS, check_bins,
+                         check_cameras, check_context, check_fit, check_gradient, check_real,
+                         check_tf, check_weights, describe)
 from .shares import (BIN_TARGET_FLOOR, SHARE_FLOOR, check_visibility_target, component_shares,
                      kl_divergence, responsibilities, shares_vjp)
 from .transfer import GaussianMixture, TransferFunction
@@ -56,9 +59,6 @@ __all__ = ["Energy", "Objective", "evaluate", "GRADIENTS", "OPEN_BOUND_MARGIN",
            "FD_STEP_FLOAT64", "FD_STEP_FLOAT32", "FIT_CHOICES", "CONTEXT_FLOOR",
            "CONTEXT_MIN_SHARE", "check_cameras", "check_fit", "check_context", "start_bounds",
            "check_bounds", "check_weights", "check_gradient", "check_tf", "fd_scales"]
-
-#: Accepted values of ``gradient=``.
-GRADIENTS = ("adjoint", "fd", None)
 
 #: Parameters whose domain is open at the lower end (widths: a Gaussian's ``σ > 0``) are kept at
 #: least this far above it by :meth:`Objective.project` (normalized value units), and at least
@@ -77,33 +77,6 @@ FD_STEP_FLOAT32 = 1e-3
 # validation
 # --------------------------------------------------------------------------------------------
 
-def check_weights(weights):
-    """Validate ``(β1, β2, β3)``: three finite numbers ``>= 0``, not all zero."""
-    try:
-        w = np.array(weights, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise TypeError("weights must be three numbers (β1, β2, β3), got "
-                        f"{describe(weights)}") from None
-    if w.shape != (3,):
-        raise ValueError("weights must be three numbers (β1, β2, β3) for E_S, E_V, E_C, got "
-                         f"{weights!r}")
-    if not np.all(np.isfinite(w)) or np.any(w < 0):
-        raise ValueError(f"weights must be finite and >= 0, got {weights!r}")
-    if not np.any(w > 0):
-        raise ValueError(f"weights must not all be zero, got {weights!r}")
-    return tuple(float(v) for v in w)
-
-
-def check_gradient(gradient):
-    """Validate ``gradient=``: ``"adjoint"``, ``"fd"`` or ``None``."""
-    if gradient is None:
-        return None
-    try:
-        return check_choice(gradient, "gradient", GRADIENTS[:2])
-    except (TypeError, ValueError) as exc:
-        raise type(exc)(f"{exc} (or None for no gradient)") from None
-
-
 def _table(value, bins, name, tf):
     """An (N,) float64 table from None (tf's opacity), a TF or an array; for 2D bins
     ``(Nv, Ng)`` the flat ``(Nv·Ng,)`` table (:func:`vdtf.transfer2d.table_2d`)."""
@@ -113,70 +86,10 @@ def _table(value, bins, name, tf):
 
 
 def check_bounds(bounds, tf):
-    """Bounds ``(θmin, θmax)`` of E_C as two float64 ``(P,)`` arrays.
-
-    Accepts ``None`` (:func:`start_bounds`: from the start transfer function), a pair ``(lo, hi)`` of ``(P,)`` arrays (or
-    scalars, broadcast), a sequence of ``P`` pairs ``(lo_i, hi_i)`` as in
-    :func:`scipy.optimize.minimize` (``None`` for no bound), or a :class:`scipy.optimize.Bounds`.
-    When ``P = 2`` both readings fit a 2×2 input: a ``list`` is read as pairs (scipy's
-    convention), anything else as ``(lo, hi)``.
-    """
-    p = tf.n_params
-    if bounds is None:
-        return start_bounds(tf)
-    if hasattr(bounds, "lb") and hasattr(bounds, "ub"):          # scipy.optimize.Bounds
-        pair = (bounds.lb, bounds.ub)
-        pairs = None
-    else:
-        try:
-            seq = list(bounds)
-        except TypeError:
-            raise TypeError(f"bounds must be (lo, hi) arrays or a sequence of {p} (lo, hi) pairs, "
-                            f"got {describe(bounds)}") from None
-        pairs_ok = len(seq) == p and all(_is_pair(s) for s in seq)
-        if pairs_ok and (p != 2 or isinstance(bounds, list)):
-            pairs, pair = seq, None
-        elif len(seq) == 2:
-            pairs, pair = None, seq
-        else:
-            raise ValueError(f"bounds must be (lo, hi) arrays or a sequence of {p} (lo, hi) "
-                             f"pairs for the {p} parameters, got {len(seq)} entries")
-    if pairs is not None:
-        lo = [-np.inf if s[0] is None else s[0] for s in pairs]
-        hi = [np.inf if s[1] is None else s[1] for s in pairs]
-    else:
-        lo, hi = pair
-        lo = -np.inf if lo is None else lo
-        hi = np.inf if hi is None else hi
-    try:
-        lo = np.broadcast_to(np.array(lo, dtype=np.float64), (p,)).copy()
-        hi = np.broadcast_to(np.array(hi, dtype=np.float64), (p,)).copy()
-    except (TypeError, ValueError):
-        raise ValueError(f"bounds must give {p} lower and {p} upper values (one per parameter "
-                         f"{tf.param_names[:3]}...), got {describe(bounds)}") from None
-    if np.any(np.isnan(lo)) or np.any(np.isnan(hi)):
-        raise ValueError("bounds must not contain NaN (use None or ±inf for no bound)")
-    bad = np.flatnonzero(lo > hi)
-    if bad.size:
-        i = int(bad[0])
-        raise ValueError(f"bounds for theta[{i}] ({tf.param_names[i]}) have lo > hi: "
-                         f"({lo[i]!r}, {hi[i]!r})")
-    return lo, hi
-
-
-def _is_pair(s):
-    try:
-        return len(s) == 2
-    except TypeError:
-        return False
-
-
-def check_tf(tf, name="tf"):
-    """``tf`` itself if it is a :class:`~vdtf.TransferFunction` (the energy is a function of its
-    parameters θ)."""
-    return check_instance(tf, name, (TransferFunction, TransferFunction2D),
-                          what="a vdtf TransferFunction or TransferFunction2D (its parameters θ "
-                               "are what the energy is a function of)")
+    """Bounds ``(θmin, θmax)`` of E_C as two float64 ``(P,)`` arrays:
+    :func:`vdtf.validation.check_bounds` with ``None`` meaning :func:`start_bounds` (the
+    energy's default, so it is bound here)."""
+    return validation.check_bounds(bounds, tf, default=start_bounds)
 
 
 def _is_mixture(tf):
@@ -303,127 +216,6 @@ class Energy:
 # --------------------------------------------------------------------------------------------
 # several views, fixed parameters, context
 # --------------------------------------------------------------------------------------------
-
-def check_cameras(camera, view_weights=None):
-    """``camera=`` as a list of cameras and their weights ``ω_v`` (summing to 1).
-
-    Parameters
-    ----------
-    camera : Camera or sequence of Camera
-        One view, or several views that one transfer function must serve.
-    view_weights : sequence of float, optional
-        One weight ``>= 0`` per view (not all 0), normalized to sum 1; default equal weights.
-
-    Returns
-    -------
-    cameras : list of Camera
-    weights : numpy.ndarray
-        float64 ``(V,)`` summing to 1.
-    several : bool
-        Whether ``camera`` was a sequence.
-    """
-    from .camera import Camera
-
-    several = not isinstance(camera, Camera)
-    if several:
-        if isinstance(camera, (str, bytes)) or not hasattr(camera, "__iter__"):
-            raise TypeError(f"camera must be a vdtf.Camera or a sequence of them, got "
-                            f"{describe(camera)}")
-        cams = list(camera)
-        if not cams:
-            raise ValueError("camera must not be an empty sequence: give at least one view")
-        for i, c in enumerate(cams):
-            if not isinstance(c, Camera):
-                raise TypeError(f"camera[{i}] must be a vdtf.Camera (a list of views may not "
-                                f"mix in other objects), got {describe(c)}")
-    else:
-        cams = [camera]
-    if view_weights is None:
-        w = np.full(len(cams), 1.0 / len(cams))
-    else:
-        try:
-            w = np.array(view_weights, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            raise TypeError(f"view_weights must be {len(cams)} numbers, got "
-                            f"{describe(view_weights)}") from None
-        if w.size != len(cams):
-            raise ValueError(f"view_weights must hold one weight per view ({len(cams)}), got "
-                             f"{w.size}")
-        if not np.all(np.isfinite(w)) or np.any(w < 0) or not w.sum() > 0:
-            raise ValueError(f"view_weights must be finite, >= 0 and not all 0, got "
-                             f"{view_weights!r}")
-        w = w / w.sum()
-    return cams, w, several
-
-
-#: Accepted names of ``fit=``; a boolean mask over θ is accepted too.
-FIT_CHOICES = ("all", "amplitudes", "means", "sigmas")
-
-_FIT_PREFIX = {"amplitudes": "amplitude[", "means": "mean[", "sigmas": "sigma["}
-
-
-def check_fit(fit, tf):
-    """``fit=`` as a boolean mask over ``tf.params``: which parameters may move.
-
-    Parameters
-    ----------
-    fit : {"all", "amplitudes", "means", "sigmas"} or array_like of bool, shape (P,)
-        A name picks a kind of parameter of a :class:`~vdtf.GaussianMixture` (by
-        ``param_names``; for other transfer functions only ``"all"`` and ``"amplitudes"`` — the
-        opacity values of a :class:`~vdtf.PiecewiseLinear` — have a meaning); a mask picks
-        parameters one by one.
-
-    Returns
-    -------
-    numpy.ndarray
-        bool ``(P,)`` with at least one True.
-    """
-    names = tf.param_names
-    p = len(names)
-    if isinstance(fit, str):
-        if fit not in FIT_CHOICES:
-            raise ValueError(f"fit must be one of {', '.join(map(repr, FIT_CHOICES))} or a "
-                             f"boolean mask of {p} values, got {fit!r}")
-        if fit == "all":
-            return np.ones(p, dtype=bool)
-        prefix = _FIT_PREFIX[fit]
-        mask = np.array([n.startswith(prefix) for n in names])
-        if fit == "amplitudes" and not mask.any() and all(n.startswith("y[") for n in names):
-            mask[:] = True               # a piecewise-linear TF's node values are its opacities
-        if not mask.any():
-            raise ValueError(f"fit={fit!r} selects no parameter of {type(tf).__name__} "
-                             f"(its parameters are {names[:4]}...)")
-        return mask
-    arr = np.asarray(fit)
-    if arr.dtype != bool:
-        raise TypeError(f"fit must be a name ({', '.join(FIT_CHOICES)}) or a boolean mask, got "
-                        f"{describe(fit)}")
-    if arr.shape != (p,):
-        raise ValueError(f"fit as a mask must have one entry per parameter ({p}), got shape "
-                         f"{arr.shape}")
-    if not arr.any():
-        raise ValueError("fit must leave at least one parameter free, got a mask of all False")
-    return arr.copy()
-
-
-#: A bell whose share of the visibility is at least this large at the start is *context*.
-CONTEXT_MIN_SHARE = 0.05
-
-#: The share below which a context bell is pulled back (default of ``context=``).
-CONTEXT_FLOOR = 0.02
-
-
-def check_context(context):
-    """``context=``: ``"auto"`` (the floor :data:`CONTEXT_FLOOR`), a floor in ``(0, 0.05]``, or
-    ``None``/``False`` (off). Returns the floor or ``None``."""
-    if context is None or context is False:
-        return None
-    if isinstance(context, str):
-        check_choice(context, "context (or a share floor, None or False)", ("auto",))
-        return CONTEXT_FLOOR
-    return check_real(context, "context (the share floor of a context bell)", gt=0.0,
-                      le=CONTEXT_MIN_SHARE)
-
 
 def start_bounds(tf):
     """The default E_C bounds, from the start transfer function (context by default).

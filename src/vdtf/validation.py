@@ -31,7 +31,11 @@ colour / background     3 finite numbers in [0, 1]   (or a matplotlib colour nam
 value range             2 finite numbers, lo < hi    finite width ``hi - lo``
 ======================  ===========================  ======================================
 
-This module needs numpy only (matplotlib is imported only to resolve a colour *name*).
+This module needs numpy only (matplotlib is imported only to resolve a colour *name*). It
+imports no vdtf module (every one of them imports it): the checks of vdtf objects (a
+:class:`~vdtf.Camera`, a transfer function) test against the classes of the vdtf modules
+already loaded (:func:`_classes`), which is exact, since a class whose module was never imported
+has no instances.
 
 Examples
 --------
@@ -66,6 +70,10 @@ __all__ = [
     "INTEGRATIONS", "PREINTEGRATIONS", "MAX_SUBSTEPS", "FILTERINGS", "MIN_TOLERANCE",
     "check_integration", "check_substeps", "check_skip_threshold", "check_min_transmittance",
     "check_tolerance", "check_slices_or_auto", "check_bins_any", "check_filtering",
+    "check_items", "check_keywords", "check_views",
+    "GRADIENTS", "FIT_CHOICES", "CONTEXT_MIN_SHARE", "CONTEXT_FLOOR", "check_weights",
+    "check_gradient", "check_bounds", "check_tf", "check_cameras", "check_fit", "check_context",
+    "ON_LARGE", "DATA_LAYOUTS", "check_memory_budget", "check_on_large", "check_data_layout",
 ]
 
 #: Fewest and most histogram / transfer-function bins.
@@ -97,6 +105,20 @@ FILTERINGS = ("shader", "texture")
 #: Smallest accuracy tolerance: float32 compositing over thousands of slices rounds at about
 #: 1e-6 relative, so a tolerance below 1e-5 cannot be checked on a GPU backend.
 MIN_TOLERANCE = 1e-5
+#: Accepted values of the energy's ``gradient=`` (:mod:`vdtf.energy`).
+GRADIENTS = ("adjoint", "fd", None)
+#: Accepted names of ``fit=``; a boolean mask over θ is accepted too.
+FIT_CHOICES = ("all", "amplitudes", "means", "sigmas")
+_FIT_PREFIX = {"amplitudes": "amplitude[", "means": "mean[", "sigmas": "sigma["}
+#: A bell whose share of the visibility is at least this large at the start is *context*.
+CONTEXT_MIN_SHARE = 0.05
+#: The share below which a context bell is pulled back (default of ``context=``).
+CONTEXT_FLOOR = 0.02
+#: What a renderer does with a volume over its memory budget or texture limit
+#: (:data:`vdtf.gl.textures.ON_LARGE`).
+ON_LARGE = ("error", "downsample")
+#: Layouts of the GPU renderer's data texture (:data:`vdtf.gl.textures.DATA_LAYOUTS`).
+DATA_LAYOUTS = ("auto", "cell", "voxel", "gather", "pair")
 
 
 def describe(value, limit=80):
@@ -146,8 +168,9 @@ def _interval(minimum, maximum):
     return ""
 
 
-def check_int(value, name, *, minimum=None, maximum=None):
-    """An integer ``minimum <= value <= maximum`` (either bound optional) as a Python int.
+def check_int(value, name, *, minimum=None, maximum=None, allow_none=False):
+    """An integer ``minimum <= value <= maximum`` (either bound optional) as a Python int
+    (``None`` for ``None`` with ``allow_none``).
 
     Raises
     ------
@@ -160,8 +183,15 @@ def check_int(value, name, *, minimum=None, maximum=None):
     --------
     >>> check_int(3, "ncols", minimum=1)
     3
+    >>> check_int("2", "workers", minimum=1, allow_none=True)
+    Traceback (most recent call last):
+        ...
+    TypeError: workers must be an integer >= 1 or None, got '2' (str)
     """
-    expected = f"{name} must be an integer{_interval(minimum, maximum)}"
+    if value is None and allow_none:
+        return None
+    expected = (f"{name} must be an integer{_interval(minimum, maximum)}"
+                f"{' or None' if allow_none else ''}")
     if not is_integer(value):
         raise TypeError(f"{expected}, got {describe(value)}")
     out = int(value)
@@ -758,3 +788,360 @@ def check_dtype(dtype, name="dtype", kinds="uif"):
         allowed = " or ".join(dict.fromkeys(names.get(k, k) for k in kinds))
         raise ValueError(f"{name} must be a numpy {allowed} dtype, got {dt}")
     return dt
+
+
+# --------------------------------------------------------------------------------------------
+# sequences and keywords
+# --------------------------------------------------------------------------------------------
+
+def check_items(value, name, *, what, one):
+    """``value`` as a non-empty list: any iterable but a string or bytes.
+
+    ``what`` describes the expected value and ``one`` an element, for messages.
+
+    Raises
+    ------
+    TypeError
+        If ``value`` is a string, bytes or not iterable.
+    ValueError
+        If it holds nothing.
+
+    Examples
+    --------
+    >>> check_items((1, 2), "views", what="a sequence of views", one="view")
+    [1, 2]
+    >>> check_items([], "views", what="a sequence of views", one="view")
+    Traceback (most recent call last):
+        ...
+    ValueError: views must hold at least one view, got an empty list
+    """
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        raise TypeError(f"{name} must be {what}, got {describe(value)}")
+    try:
+        items = list(value)
+    except TypeError:                          # a 0-d array, an object refusing iteration
+        raise TypeError(f"{name} must be {what}, got {describe(value)}") from None
+    if not items:
+        raise ValueError(f"{name} must hold at least one {one}, got an empty "
+                         f"{type(value).__name__}")
+    return items
+
+
+def check_keywords(keywords, allowed, function):
+    """Refuse the keywords of a call to ``function`` that are not in ``allowed``.
+
+    Raises
+    ------
+    TypeError
+        Naming the unknown keywords (as Python does for a call) and the known ones.
+    """
+    unknown = [k for k in keywords if k not in allowed]
+    if unknown:
+        raise TypeError(f"{function}() got unexpected keyword(s) {', '.join(unknown)} (known: "
+                        f"{', '.join(allowed)})")
+
+
+# --------------------------------------------------------------------------------------------
+# vdtf objects (looked up among the loaded modules: this module imports none of them)
+# --------------------------------------------------------------------------------------------
+
+def _classes(*names):
+    """The classes ``"module.Class"`` of vdtf whose modules are loaded, as a tuple.
+
+    Every vdtf module imports this one, so it cannot import them. An instance of a class exists
+    only once its module has been imported, so ``isinstance(value, _classes(...))`` is exact.
+    """
+    import sys
+
+    found = []
+    for qualified in names:
+        module, cls = qualified.rsplit(".", 1)
+        loaded = sys.modules.get(f"vdtf.{module}")
+        if loaded is not None:
+            found.append(getattr(loaded, cls))
+    return tuple(found)
+
+
+def check_views(cameras, sets=False, name="cameras"):
+    """A list of views: a :class:`~vdtf.Camera` or a non-empty sequence of them; with ``sets``
+    an entry may also be a non-empty list of Cameras (views optimized together).
+
+    Raises
+    ------
+    TypeError
+        If ``cameras`` is neither a Camera nor a sequence, or an entry is not a Camera (or, with
+        ``sets``, a list of them).
+    ValueError
+        For an empty sequence.
+    """
+    camera = _classes("camera.Camera")
+    if isinstance(cameras, camera):
+        return [cameras]
+    what = "a vdtf.Camera or a list of Cameras" if sets else "a vdtf.Camera"
+    cams = check_items(cameras, name, what="a vdtf.Camera or a sequence of Cameras",
+                       one="Camera")
+    for i, c in enumerate(cams):
+        if sets and isinstance(c, (list, tuple)):
+            if not c or not all(isinstance(ci, camera) for ci in c):
+                raise TypeError(f"{name}[{i}] must be a vdtf.Camera or a non-empty list of "
+                                f"Cameras (views optimized together), got {describe(c)}")
+            cams[i] = list(c)
+        elif not isinstance(c, camera):
+            raise TypeError(f"{name}[{i}] must be {what}, got {describe(c)}")
+    return cams
+
+
+def check_cameras(camera, view_weights=None):
+    """``camera=`` of the energy as a list of cameras and their weights ``ω_v`` (summing to 1).
+
+    Parameters
+    ----------
+    camera : Camera or sequence of Camera
+        One view, or several views that one transfer function must serve.
+    view_weights : sequence of float, optional
+        One weight ``>= 0`` per view (not all 0), normalized to sum 1; default equal weights.
+
+    Returns
+    -------
+    cameras : list of Camera
+    weights : numpy.ndarray
+        float64 ``(V,)`` summing to 1.
+    several : bool
+        Whether ``camera`` was a sequence.
+    """
+    several = not isinstance(camera, _classes("camera.Camera"))
+    cams = check_views(camera, name="camera")
+    if view_weights is None:
+        return cams, np.full(len(cams), 1.0 / len(cams)), several
+    w = real_array(view_weights, "view_weights", finite=False,
+                   what=f"{len(cams)} numbers (one weight per view)").reshape(-1)
+    if w.size != len(cams):
+        raise ValueError(f"view_weights must hold one weight per view ({len(cams)}), got "
+                         f"{w.size}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0) or not w.sum() > 0:
+        raise ValueError(f"view_weights must be finite, >= 0 and not all 0, got "
+                         f"{describe(view_weights)}")
+    return cams, w / w.sum(), several
+
+
+def check_tf(tf, name="tf"):
+    """``tf`` itself if it is a :class:`~vdtf.TransferFunction` or a
+    :class:`~vdtf.TransferFunction2D` (the energy is a function of its parameters θ).
+
+    Raises
+    ------
+    TypeError
+        Otherwise.
+    """
+    return check_instance(tf, name, _classes("transfer.TransferFunction",
+                                             "transfer2d.TransferFunction2D"),
+                          what="a vdtf TransferFunction or TransferFunction2D (its parameters θ "
+                               "are what the energy is a function of)")
+
+
+# --------------------------------------------------------------------------------------------
+# the energy (vdtf.energy)
+# --------------------------------------------------------------------------------------------
+
+def check_weights(weights):
+    """``(β1, β2, β3)`` of the energy: three finite numbers ``>= 0``, not all zero, as a tuple of
+    floats.
+
+    Raises
+    ------
+    TypeError
+        If ``weights`` is not made of real numbers.
+    ValueError
+        If it does not hold 3, or one is not finite or is negative, or all are zero.
+
+    Examples
+    --------
+    >>> check_weights((0.5, 0.5, 1))
+    (0.5, 0.5, 1.0)
+    """
+    expected = "three numbers (β1, β2, β3) for E_S, E_V, E_C"
+    w = real_array(weights, "weights", what=expected, finite=False)
+    if w.shape != (3,):
+        raise ValueError(f"weights must be {expected}, got {describe(weights)}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError(f"weights must be finite and >= 0, got {describe(weights)}")
+    if not np.any(w > 0):
+        raise ValueError(f"weights must not all be zero, got {describe(weights)}")
+    return tuple(float(v) for v in w)
+
+
+def check_gradient(gradient):
+    """``gradient=``: ``"adjoint"``, ``"fd"`` or ``None`` (:data:`GRADIENTS`)."""
+    if gradient is None:
+        return None
+    try:
+        return check_choice(gradient, "gradient", GRADIENTS[:2])
+    except (TypeError, ValueError) as exc:
+        raise type(exc)(f"{exc} (or None for no gradient)") from None
+
+
+def _is_pair(s):
+    try:
+        return len(s) == 2
+    except TypeError:
+        return False
+
+
+def check_bounds(bounds, tf, *, default=None):
+    """Bounds ``(θmin, θmax)`` of E_C as two float64 ``(P,)`` arrays.
+
+    Accepts ``None`` (``default(tf)``, or ``tf.default_bounds()`` without ``default``;
+    :func:`vdtf.energy.check_bounds` passes :func:`vdtf.energy.start_bounds`), a pair
+    ``(lo, hi)`` of ``(P,)`` arrays (or scalars, broadcast), a sequence of ``P`` pairs
+    ``(lo_i, hi_i)`` as in :func:`scipy.optimize.minimize` (``None`` for no bound), or a
+    :class:`scipy.optimize.Bounds`. When ``P = 2`` both readings fit a 2×2 input: a ``list`` is
+    read as pairs (scipy's convention), anything else as ``(lo, hi)``.
+
+    Raises
+    ------
+    TypeError
+        If ``bounds`` is not iterable or its values are not real numbers.
+    ValueError
+        For the wrong number of values, NaN, or ``lo > hi``.
+    """
+    p = tf.n_params
+    if bounds is None:
+        if default is not None:
+            return default(tf)
+        lo, hi = tf.default_bounds()
+        return np.array(lo, dtype=np.float64), np.array(hi, dtype=np.float64)
+    if hasattr(bounds, "lb") and hasattr(bounds, "ub"):          # scipy.optimize.Bounds
+        pair = (bounds.lb, bounds.ub)
+        pairs = None
+    else:
+        try:
+            seq = list(bounds)
+        except TypeError:
+            raise TypeError(f"bounds must be (lo, hi) arrays or a sequence of {p} (lo, hi) pairs, "
+                            f"got {describe(bounds)}") from None
+        pairs_ok = len(seq) == p and all(_is_pair(s) for s in seq)
+        if pairs_ok and (p != 2 or isinstance(bounds, list)):
+            pairs, pair = seq, None
+        elif len(seq) == 2:
+            pairs, pair = None, seq
+        else:
+            raise ValueError(f"bounds must be (lo, hi) arrays or a sequence of {p} (lo, hi) "
+                             f"pairs for the {p} parameters, got {len(seq)} entries")
+    if pairs is not None:
+        lo = [-np.inf if s[0] is None else s[0] for s in pairs]
+        hi = [np.inf if s[1] is None else s[1] for s in pairs]
+    else:
+        lo, hi = pair
+        lo = -np.inf if lo is None else lo
+        hi = np.inf if hi is None else hi
+    what = (f"{p} lower and {p} upper values (one per parameter {tf.param_names[:3]}...) or "
+            f"None")
+    lo = real_array(lo, "bounds", what=what, finite=False)
+    hi = real_array(hi, "bounds", what=what, finite=False)
+    try:
+        lo = np.broadcast_to(lo, (p,)).copy()
+        hi = np.broadcast_to(hi, (p,)).copy()
+    except ValueError:
+        raise ValueError(f"bounds must give {what}, got {describe(bounds)}") from None
+    if np.any(np.isnan(lo)) or np.any(np.isnan(hi)):
+        raise ValueError("bounds must not contain NaN (use None or ±inf for no bound)")
+    bad = np.flatnonzero(lo > hi)
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(f"bounds for theta[{i}] ({tf.param_names[i]}) have lo > hi: "
+                         f"({lo[i]!r}, {hi[i]!r})")
+    return lo, hi
+
+
+def check_fit(fit, tf):
+    """``fit=`` as a boolean mask over ``tf.params``: which parameters may move.
+
+    Parameters
+    ----------
+    fit : {"all", "amplitudes", "means", "sigmas"} or array_like of bool, shape (P,)
+        A name (:data:`FIT_CHOICES`) picks a kind of parameter of a
+        :class:`~vdtf.GaussianMixture` (by ``param_names``; for other transfer functions only
+        ``"all"`` and ``"amplitudes"`` — the opacity values of a :class:`~vdtf.PiecewiseLinear`
+        — have a meaning); a mask picks parameters one by one.
+
+    Returns
+    -------
+    numpy.ndarray
+        bool ``(P,)`` with at least one True.
+
+    Raises
+    ------
+    TypeError
+        If ``fit`` is neither a string nor a boolean mask.
+    ValueError
+        For an unknown name, a name that selects nothing, a mask of the wrong length or one
+        that holds no True.
+    """
+    names = tf.param_names
+    p = len(names)
+    if isinstance(fit, str):
+        if fit not in FIT_CHOICES:
+            raise ValueError(f"fit must be one of {', '.join(map(repr, FIT_CHOICES))} or a "
+                             f"boolean mask of {p} values, got {fit!r}")
+        if fit == "all":
+            return np.ones(p, dtype=bool)
+        prefix = _FIT_PREFIX[fit]
+        mask = np.array([n.startswith(prefix) for n in names])
+        if fit == "amplitudes" and not mask.any() and all(n.startswith("y[") for n in names):
+            mask[:] = True               # a piecewise-linear TF's node values are its opacities
+        if not mask.any():
+            raise ValueError(f"fit={fit!r} selects no parameter of {type(tf).__name__} "
+                             f"(its parameters are {names[:4]}...)")
+        return mask
+    expected = f"fit must be a name ({', '.join(FIT_CHOICES)}) or a boolean mask"
+    try:
+        arr = np.asarray(fit)
+    except (TypeError, ValueError):              # ragged nesting
+        raise TypeError(f"{expected}, got {describe(fit)}") from None
+    if arr.dtype != bool:
+        raise TypeError(f"{expected}, got {describe(fit)}")
+    if arr.shape != (p,):
+        raise ValueError(f"fit as a mask must have one entry per parameter ({p}), got shape "
+                         f"{arr.shape}")
+    if not arr.any():
+        raise ValueError("fit must leave at least one parameter free, got a mask of all False")
+    return arr.copy()
+
+
+def check_context(context):
+    """``context=``: ``"auto"`` (the floor :data:`CONTEXT_FLOOR`), a floor in ``(0, 0.05]``
+    (:data:`CONTEXT_MIN_SHARE`), or ``None``/``False`` (off). Returns the floor or ``None``.
+
+    Examples
+    --------
+    >>> check_context("auto"), check_context(0.01), check_context(False)
+    (0.02, 0.01, None)
+    """
+    if context is None or context is False:
+        return None
+    if isinstance(context, str):
+        check_choice(context, "context (or a share floor, None or False)", ("auto",))
+        return CONTEXT_FLOOR
+    return check_real(context, "context (the share floor of a context bell)", gt=0.0,
+                      le=CONTEXT_MIN_SHARE)
+
+
+# --------------------------------------------------------------------------------------------
+# the GPU renderer's upload (vdtf.gl.textures)
+# --------------------------------------------------------------------------------------------
+
+def check_memory_budget(value):
+    """A memory budget: ``None`` (the driver's, see
+    :func:`vdtf.gl.context.default_memory_budget`) or a number of bytes > 0, as an int."""
+    out = check_real(value, "memory_budget", gt=0, allow_none=True, unit=" of bytes")
+    return None if out is None else max(1, int(out))
+
+
+def check_on_large(value):
+    """``on_large``: one of :data:`ON_LARGE`."""
+    return check_choice(value, "on_large", ON_LARGE)
+
+
+def check_data_layout(value):
+    """``data_layout``: one of :data:`DATA_LAYOUTS`."""
+    return check_choice(value, "data_layout", DATA_LAYOUTS)

@@ -27,7 +27,7 @@ from ..sampling import (bin_table, check_background, check_bins, check_flag,
                         check_min_transmittance, check_skip_threshold, info_record,
                         is_preintegrated, prepare)
 from ..transfer2d import table_2d as table
-from ..validation import FILTERINGS, INTEGRATIONS, check_filtering
+from ..validation import FILTERINGS, INTEGRATIONS, check_choice, check_filtering
 from ..volume import Volume
 from .bricks import QUADRATIC_WIDEN, brick_grid, skipped_fraction, visible_bricks
 from .compute_pass import run_compute
@@ -407,10 +407,7 @@ class Renderer(BackendBase):
         """
         if s.is_2d(tf):
             return self._histogram_2d(volume, tf, camera, s)
-        method = s.histogram_method
-        if method not in HISTOGRAM_METHODS:
-            raise ValueError(f"histogram_method must be one of {HISTOGRAM_METHODS}, got "
-                             f"{method!r}")
+        method = check_choice(s.histogram_method, "histogram_method", HISTOGRAM_METHODS)
         if method == "auto":
             method = "compute" if is_preintegrated(s.integration) else self.auto_method()
         prep, tex, defines = self._prepare(volume, tf, camera, s)
@@ -456,16 +453,13 @@ class Renderer(BackendBase):
         stop = check_min_transmittance(s.min_transmittance)
         shading = check_flag(shading, "shading")
         if s.is_2d(tf):
-            if method not in ("auto", "compute"):
-                raise ValueError(f"method must be 'auto' or 'compute' for a 2D render, got "
-                                 f"{method!r}")
+            check_choice(method, "method (of a 2D render)", ("auto", "compute"))
             prep, tex, defines = self._prepare_2d(volume, tf, camera, s, region=False)
             nv, ng = prep.bins_2d
             colours = np.repeat(colormap_table(colormap, nv)[:, None, :], ng,
                                 axis=1).reshape(nv * ng, 3)
         else:
-            if not isinstance(method, str) or method not in RENDER_METHODS:
-                raise ValueError(f"method must be one of {RENDER_METHODS}, got {method!r}")
+            check_choice(method, "method", RENDER_METHODS)
             prep, tex, defines = self._prepare(volume, tf, camera, s, region=False)
             colours = colormap_table(colormap, prep.bins)
         w, h = prep.size
@@ -583,10 +577,8 @@ class Renderer(BackendBase):
         ``"auto"``: the method :meth:`auto_method` picks for 1D histograms."""
         from ..histogram2d import VisibilityHistogram2D
 
-        method = s.histogram_method
-        if method not in HISTOGRAM_2D_METHODS:
-            raise ValueError(f"histogram_method must be one of {HISTOGRAM_2D_METHODS} for a 2D "
-                             f"histogram, got {method!r}")
+        method = check_choice(s.histogram_method, "histogram_method (of a 2D histogram)",
+                              HISTOGRAM_2D_METHODS)
         if method == "auto":
             method = "scatter" if self.auto_method() == "scatter" else "compute"
         prep, tex, defines = self._prepare_2d(volume, tf, camera, s)

@@ -22,7 +22,9 @@ import weakref
 
 import numpy as np
 
-from ..validation import check_choice, check_real
+from .. import validation
+# the checks of the upload's arguments live in vdtf.validation; importable from here too
+from ..validation import check_data_layout, check_memory_budget, check_on_large
 
 __all__ = ["VolumeTextures", "TEX_FORMAT", "FILTER_FORMAT", "rebase_on_upload",
            "rebased_float32", "ON_LARGE", "DownsampledWarning", "UploadPlan", "plan_upload",
@@ -32,7 +34,7 @@ __all__ = ["VolumeTextures", "TEX_FORMAT", "FILTER_FORMAT", "rebase_on_upload",
            "texel_layout", "PAIR_FORMATS", "takes_pairs", "z_pairs"]
 
 #: What a renderer does with a volume over its memory budget or texture limit.
-ON_LARGE = ("error", "downsample")
+ON_LARGE = validation.ON_LARGE
 
 #: Layouts of the data texture: ``"cell"`` (a cell's corners a texel, so that a trilinear
 #: interpolation takes one or two fetches instead of eight: all eight corners for 8-bit unsigned
@@ -45,7 +47,7 @@ ON_LARGE = ("error", "downsample")
 #: data take ``"gather"``), ``"voxel"`` (one value a texel of a 3-D texture, eight fetches),
 #: ``"auto"`` (cells where they stay small, :data:`CELL_AUTO_MAX_BYTES`, else pairs where
 #: :func:`takes_pairs` says so, else ``"gather"``).
-DATA_LAYOUTS = ("auto", "cell", "voxel", "gather", "pair")
+DATA_LAYOUTS = validation.DATA_LAYOUTS
 
 #: ``CELL_LAYOUT`` of ``common.glsl`` for each texel layout.
 CELL_LAYOUTS = {"voxel": 0, "cell4": 1, "cell8": 2, "gather": 3, "pair": 4}
@@ -156,23 +158,6 @@ def _mib(nbytes):
     if nbytes < 2**20:
         return f"{int(nbytes):,} bytes"
     return f"{nbytes / 2**20:,.1f} MiB" if nbytes < 2**30 else f"{nbytes / 2**30:,.2f} GiB"
-
-
-def check_memory_budget(value):
-    """Validate a memory budget: ``None`` (the driver's, see
-    :func:`vdtf.gl.context.default_memory_budget`) or a number of bytes > 0, as an int."""
-    out = check_real(value, "memory_budget", gt=0, allow_none=True, unit=" of bytes")
-    return None if out is None else max(1, int(out))
-
-
-def check_on_large(value):
-    """Validate ``on_large``: one of :data:`ON_LARGE`."""
-    return check_choice(value, "on_large", ON_LARGE)
-
-
-def check_data_layout(value):
-    """Validate ``data_layout``: one of :data:`DATA_LAYOUTS`."""
-    return check_choice(value, "data_layout", DATA_LAYOUTS)
 
 
 #: uint8 data packs all eight corners of a cell in a texel up to this many bytes of texture, and

@@ -6,7 +6,7 @@ import numpy as np
 
 from ..protocol import BackendBase, Capabilities
 from ..sampling import check_skip_threshold
-from ..validation import INTEGRATIONS, check_filtering
+from ..validation import FILTERINGS, INTEGRATIONS, check_choice, check_filtering
 from .adjoint import visibility_gradient
 from .forward import DESCRIPTION, render, transmittance, visibility_histogram
 from .twod import render_2d, visibility_gradient_2d, visibility_histogram_2d
@@ -16,14 +16,21 @@ __all__ = ["ReferenceRenderer", "REFERENCE_METHODS"]
 #: The histogram methods of the reference (``"auto"`` is ``"reference"``).
 REFERENCE_METHODS = ("auto", "reference")
 _REFERENCE_METHODS = REFERENCE_METHODS
-_FILTERINGS = ("shader", "texture")
+#: The filterings accepted (the reference always interpolates exactly); the name stays for
+#: vdtf.reference, which re-exports it.
+_FILTERINGS = FILTERINGS
 
 
 def _check_method(method, name="histogram_method"):
-    if method is None or (isinstance(method, str) and method in REFERENCE_METHODS):
+    """``None`` or one of :data:`REFERENCE_METHODS`, as ``"reference"``: TypeError for a
+    non-string, ValueError for another name."""
+    if method is None:
         return "reference"
-    raise ValueError(f"{name} must be 'auto' or 'reference' on the reference backend (it has "
-                     f"only method='reference'), got {method!r}")
+    try:
+        check_choice(method, name, REFERENCE_METHODS)
+    except (TypeError, ValueError) as exc:
+        raise type(exc)(f"{exc} (the reference backend has only method='reference')") from None
+    return "reference"
 
 
 class ReferenceRenderer(BackendBase):
