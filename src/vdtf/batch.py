@@ -145,8 +145,10 @@ class _PluginBase:
 
     def __init__(self, lp_num_threads=None):
         if lp_num_threads is not None and (isinstance(lp_num_threads, bool)
-                                           or not isinstance(lp_num_threads, int)
-                                           or lp_num_threads < 1):
+                                           or not isinstance(lp_num_threads, int)):
+            raise TypeError(f"lp_num_threads must be a positive integer or None, got "
+                            f"{lp_num_threads!r}")
+        if lp_num_threads is not None and lp_num_threads < 1:
             raise ValueError(f"lp_num_threads must be a positive integer or None, got "
                              f"{lp_num_threads!r}")
         self.lp_num_threads = lp_num_threads
@@ -745,8 +747,9 @@ def _run(kind, volumes, tf_json, cameras, *, client, output, warm_start, rendere
     if not isinstance(progress, bool):
         raise TypeError(f"progress must be True or False, got {progress!r}")
     workers = _check_positive_int(workers, "workers")
-    if isinstance(retries, bool) or not isinstance(retries, (int, np.integer)) or retries < 0:
-        raise ValueError(f"retries must be an integer >= 0, got {retries!r}")
+    from .validation import check_int
+
+    retries = check_int(retries, "retries", minimum=0)
     if client is not None and not isinstance(client, _distributed().Client):
         raise TypeError(f"client must be a distributed.Client or None, got "
                         f"{type(client).__name__}")

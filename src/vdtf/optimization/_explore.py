@@ -8,7 +8,7 @@ import numbers
 import numpy as np
 
 from ..energy import Objective, fd_scales
-from ..validation import check_flag, check_int, check_real, is_integer
+from ..validation import check_flag, check_int, check_real, describe, is_integer
 from ._problem import Problem
 from ._result import ExploreResult
 
@@ -109,8 +109,9 @@ def _explore(obj, tf, parameter, direction, step, max_steps, xtol, fit, hard_bou
         raise ValueError(f"parameter {name!r} is held fixed by fit={fit!r}: explore a free "
                          f"parameter")
     prob = Problem(obj, hard_bounds=hard_bounds, log_amplitudes=False)
-    if isinstance(direction, bool) or not isinstance(direction, numbers.Real) \
-            or direction not in (1, -1):
+    if isinstance(direction, bool) or not isinstance(direction, numbers.Real):
+        raise TypeError(f"direction must be +1 or -1 (a number), got {describe(direction)}")
+    if direction not in (1, -1):
         raise ValueError(f"direction must be +1 or -1, got {direction!r}")
     sign = 1.0 if direction > 0 else -1.0
     theta0 = prob.to_theta(prob.x0)

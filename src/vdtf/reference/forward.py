@@ -130,7 +130,9 @@ def visibility_histogram(volume, tf, camera, *, bins=256, slices=256, interpolat
     >>> bool(vh.values[-1] > 0 and vh.values[0] == 0)
     True
     """
-    if not (method is None or (isinstance(method, str) and method == "reference")):
+    if method is not None and not isinstance(method, str):
+        raise TypeError(f"method must be None or 'reference' (a string), got {method!r}")
+    if not (method is None or method == "reference"):
         raise ValueError(f"the reference has only method='reference', got {method!r}")
     bins, plan, _, ext, prep = _setup(volume, tf, camera, bins, slices, interpolation,
                                       opacity_unit, region, integration, substeps)

@@ -185,7 +185,9 @@ def visibility_histogram_2d(volume, tf, camera, *, bins=(256, 64), slices=256,
     """
     from ..histogram2d import VisibilityHistogram2D
 
-    if not (method is None or (isinstance(method, str) and method == "reference")):
+    if method is not None and not isinstance(method, str):
+        raise TypeError(f"method must be None or 'reference' (a string), got {method!r}")
+    if not (method is None or method == "reference"):
         raise ValueError(f"the reference has only method='reference', got {method!r}")
     bins2d, prep = _setup_2d(volume, tf, camera, bins, slices, interpolation, opacity_unit,
                              region)
