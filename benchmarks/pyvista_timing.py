@@ -4,7 +4,8 @@ Shared by ``vh_error_vs_time.py`` and ``vtk_speed.py``. :func:`pyvista_time` run
 separate process (so VTK's OpenGL context and vdtf's stay apart, and a crash in VTK cannot take
 the benchmark with it); run as a script it prints ``{"seconds": <median>}`` for the JSON
 arguments ``dataset, tf, r, slices, repeats`` and optional ``toy`` (every 8th voxel),
-``readback`` (count the screenshot as part of each frame) and ``view`` (azimuth, elevation).
+``readback`` (count the screenshot as part of each frame), ``view`` (azimuth, elevation) and
+``save`` (a path for the last frame's screenshot, ``.npy``).
 """
 
 import json
@@ -16,12 +17,14 @@ from pathlib import Path
 
 
 def pyvista_time(dataset, tf, r, slices, repeats, *, toy=False, readback=False, timeout=900,
-                 view=(30, 20)):
+                 view=(30, 20), save=None):
     """Median seconds per frame of pyvista's GPU mapper on ``dataset`` (``"tooth"`` built in,
     else a shared data set) under ``tf`` at ``r``² pixels and the sample step of ``slices``,
-    seen from ``view`` (azimuth, elevation of ``vdtf.Camera.orbit``)."""
+    seen from ``view`` (azimuth, elevation of ``vdtf.Camera.orbit``); with ``save`` (a path)
+    the last frame's screenshot is saved there as a ``.npy`` (uint8 RGBA)."""
     arg = json.dumps(dict(dataset=dataset, tf=tf.to_json(), r=r, slices=slices,
-                          repeats=repeats, toy=toy, readback=readback, view=list(view)))
+                          repeats=repeats, toy=toy, readback=readback, view=list(view),
+                          save=None if save is None else str(save)))
     out = subprocess.run([sys.executable, str(Path(__file__).resolve()), arg],
                          capture_output=True, text=True, timeout=timeout)
     if out.returncode != 0:
@@ -60,6 +63,10 @@ def _main(args):
         if args.get("readback"):
             pl.screenshot(transparent_background=True, return_img=True)
         times.append(time.perf_counter() - t)
+    if args.get("save"):  # the last frame, as the screenshot gives it (uint8 RGBA)
+        import numpy as np
+
+        np.save(args["save"], pl.screenshot(transparent_background=True, return_img=True))
     print(json.dumps({"seconds": statistics.median(times)}))
 
 

@@ -176,3 +176,12 @@ def test_demo_accuracy_compares_the_demo_with_a_converged_render(tmp_path, gl_co
                 str(tmp_path))
     assert "after.png" in text and "its plans" in text
     assert (tmp_path / "converged_after.png").stat().st_size > 0
+
+
+def test_vtk_equal_error_compares_at_equal_image_error(tmp_path, gl_context):
+    text = _run("vtk_equal_error.py", "--toy", "--size", "16", "--repeats", "1", "--converged",
+                "256", "--output", str(tmp_path))
+    assert "VTK at 512 steps" in text
+    with open(tmp_path / "vtk_equal_error.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["who"] for r in rows} == {"vtk", "vdtf", "vdtf auto"}
