@@ -11,16 +11,15 @@ ray (paper eq. 2). Its error against the converged integral depends on how the r
   length: ``substeps`` cuts every piece into equal parts.
 
 Which is cheapest depends on the data, the transfer function, the view and the machine, so
-:func:`choose` measures instead of guessing. It runs each candidate on a *probe* (below) at a
-few resolutions: ``"sampled"`` at 128 and 256 slices (``λ = 2, 4``; its order is 1, as point
-sampling bins whole samples); the pre-integrations at :data:`PIECE_SLICES` slices with 1, 2 and
-4 substeps (``λ = 1, 2, 4``). From the differences ``d(λ) = ‖X_λ − X_2λ‖`` it takes the
-observed order ``p = log2(d(1)/d(2))`` (clamped to what the method can show, :data:`ORDERS`)
-and the error at the finest probe, ``e_4`` (:func:`_finest_error`: Richardson's
-``d(2)/(2^p − 1)`` for the pre-integrations, whose errors are smooth in ``λ``; a
-half-correlated model for point sampling, whose samples jump between bins), and predicts any
-resolution as ``e(λ) = e_4·(4/λ)^p``. The cheapest plan whose predicted error is below
-``tolerance/``:data:`SAFETY` is run; its ``error_estimate`` is that prediction.
+:func:`choose` measures instead of guessing. It runs each candidate on a *probe* (below) at
+two resolutions ``λ, 2λ``: ``"sampled"`` at 128 and 256 slices (``λ = 2, 4``); the
+pre-integrations at :data:`PIECE_SLICES` slices with 1 and 2 substeps (``λ = 1, 2``). The
+difference ``d = ‖X_λ − X_2λ‖`` gives the error at ``2λ`` with the order ``p`` of
+:data:`ORDERS` (:func:`_finest_error`: Richardson's ``d/(2^p − 1)`` for the pre-integrations,
+whose errors are smooth in ``λ``; a half-correlated model for point sampling, whose samples
+jump between bins), and any resolution as ``e(μ) = e(2λ)·(2λ/μ)^p``. The cheapest plan whose
+predicted error is below ``tolerance/``:data:`SAFETY` is run; its ``error_estimate`` is that
+prediction.
 
 The probe
 ---------
@@ -54,8 +53,9 @@ When the estimate can be wrong
 * Features smaller than the probe's spacing (a vessel a pixel or two wide) may fall between the
   probe's rays or pixels; the estimate is then that of the rest of the image.
 * Outside the asymptotic regime (the coarsest probe already far from converged, a bell narrower
-  than the value change over one step) the observed order is clamped to the method's lowest,
-  which errs on the side of a finer plan.
+  than the value change over one step) the assumed orders may not hold: a slower convergence
+  than assumed makes the estimate too small. The pieces' assumed order 2 is the low end of what
+  was observed; where the true order is higher the plan is finer than needed.
 * The probe measures the transfer function it is given: an optimization that moves a narrow
   bell far from where it started may need a finer plan at the end than at the start.
 * Timings of small probes are noisy: a wrong cost ranking costs time, never accuracy.
@@ -87,9 +87,12 @@ PROBE_MIN_SIDE = 24
 SAMPLED_SLICES = 64
 #: The slices of the pre-integrations: their pieces are refined by ``substeps``.
 PIECE_SLICES = 16
-#: The orders of convergence each integration can show, ``(lowest, highest)``: point sampling
-#: bins whole samples and is first order (its observed order is not fitted).
-ORDERS = {"sampled": (1.0, 1.0), "preintegrated": (1.0, 3.0), "quadratic": (1.0, 4.0)}
+#: The order of convergence assumed for each integration: point sampling bins whole samples
+#: and is first order; the pieces are taken as second order in their length, the cautious end
+#: of what the study's cases show (observed 1.9–3.2 for the quadratic pieces, which are exact
+#: for a value quadratic along a piece): a higher true order only makes the plan finer than
+#: needed.
+ORDERS = {"sampled": 1.0, "preintegrated": 2.0, "quadratic": 2.0}
 #: How much the point-sampled VH's errors at two resolutions are alike (:func:`_finest_error`).
 SAMPLED_CORRELATION = 0.5
 #: Fewest slices of a chosen ``"sampled"`` plan.
@@ -151,7 +154,7 @@ def _candidates(avail, sampling):
 
 
 def _finest_error(d2, p, integration):
-    """The error at the probe's finest resolution from ``d2 = ‖X_2 − X_4‖``.
+    """The error at the finer of two resolutions ``λ, 2λ`` from ``d2 = ‖X_λ − X_2λ‖``.
 
     The pre-integrations' errors are smooth in the resolution (``X_λ = X* + C·λ^−p``,
     Richardson): ``e_4 = d2/(2^p − 1)``. Point sampling's are not: a sample's bin jumps as
@@ -164,16 +167,6 @@ def _finest_error(d2, p, integration):
         rho = SAMPLED_CORRELATION
         return d2 / math.sqrt(4.0 ** p + 1.0 - 2.0 * rho * 2.0 ** p)
     return d2 / (2.0 ** p - 1.0)
-
-
-def _fit_order(d1, d2, integration):
-    lo, hi = ORDERS[integration]
-    if d2 <= 0.0 or d1 <= 0.0:
-        return hi if d2 <= 0.0 else lo
-    p = math.log2(d1 / d2)
-    if not math.isfinite(p):
-        return lo
-    return min(max(p, lo), hi)
 
 
 def _probe_masks(size, region, stride=None):
@@ -364,7 +357,7 @@ def choose(run, volume, tf, camera, sampling, goal="histogram", *, render_option
     measured = {}                      # integration -> (p, e4, [(work, seconds), ...])
     for integration in _candidates(integrations, sampling):
         sampled = integration == "sampled"
-        levels = (2, 4) if sampled else (1, 2, 4)
+        levels = (2, 4) if sampled else (1, 2)
         results, timing = [], []
         for lam in levels:
             slices, substeps = _plan_of(integration, lam, base_sub)
@@ -383,24 +376,21 @@ def choose(run, volume, tf, camera, sampling, goal="histogram", *, render_option
         else:
             diffs = [_histogram_difference(*results[i], *results[i + 1], half)
                      for i in range(len(levels) - 1)]
-        if sampled:
-            d1, d2 = None, diffs[0]
-            p = ORDERS["sampled"][0]
-        else:
-            d1, d2 = diffs
-            p = _fit_order(d1, d2, integration)
-        measured[integration] = (p, _finest_error(d2, p, integration), timing, (d1, d2))
-    overhead, rates = _cost_model({k: v[2] for k, v in measured.items()})
+        d = diffs[0]
+        p = ORDERS[integration]
+        # the error at the finer of the two resolutions, predicted below from there
+        measured[integration] = (p, _finest_error(d, p, integration), levels[-1], timing, d)
+    overhead, rates = _cost_model({k: v[3] for k, v in measured.items()})
     candidates = {}
-    for integration, (p, e4, _, diffs) in measured.items():
+    for integration, (p, e_top, top, _, diffs) in measured.items():
         target = tol / SAFETY
-        lam = 4.0 * (e4 / target) ** (1.0 / p) if e4 > 0.0 else 0.0
+        lam = top * (e_top / target) ** (1.0 / p) if e_top > 0.0 else 0.0
         slices, substeps = _plan_of(integration, max(lam, 1.0 / 64.0), base_sub)
         lam_plan = _resolution_of(integration, slices, substeps, base_sub)
         cost = overhead + rates[integration] * _work(integration, slices, substeps,
                                                      crossings) * full_rays
         candidates[integration] = {"order": float(p), "slices": slices, "substeps": substeps,
-                                   "error_estimate": float(e4 * (4.0 / lam_plan) ** p),
+                                   "error_estimate": float(e_top * (top / lam_plan) ** p),
                                    "seconds_estimate": float(cost),
                                    "probe_differences": diffs}
     best = min(candidates, key=lambda k: candidates[k]["seconds_estimate"])
