@@ -41,6 +41,13 @@ DOCS_WITH_CODE = [p for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("
 def test_python_examples_in_the_docs_run(md, tmp_path, gl_context):
     # a page's blocks run in order, as a reader would paste them
     code = "import matplotlib\nmatplotlib.use('Agg')\n" + "\n".join(_python_blocks(md))
+    if "load_shared" in code:
+        import vdtf
+
+        try:
+            vdtf.datasets.shared_data_root()
+        except FileNotFoundError as exc:
+            pytest.skip(f"{md.name}'s examples read the shared data, which is absent: {exc}")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=tmp_path, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]

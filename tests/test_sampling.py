@@ -151,6 +151,48 @@ def test_every_field_reaches_the_backend(name, layer):
             assert _fields_reached(rec.plans, name, value), (layer, spelling, rec.plans)
 
 
+@pytest.mark.parametrize("name", sorted(set(FIELD_VALUES) - {"region", "min_transmittance"}))
+def test_every_field_reaches_the_backend_from_the_editor(name):
+    # the editor's model takes sampling= whole: its histograms, its image and its optimizer run
+    # with every field (the region is the editor's own region=, min_transmittance an image's)
+    from vdtf.widgets.model import EditorModel
+
+    value = FIELD_VALUES[name]
+    kw = {name: value} if name != "tolerance" else {name: value, "slices": "auto"}
+    kw.setdefault("slices", 12)
+    if name == "substeps":
+        kw["integration"] = "quadratic"
+    rec = Recording()
+    m = EditorModel(VOL, CAM, TF, rec, size=CAM.size, sampling=Sampling(**kw))
+    try:
+        m.compute()
+        m.optimize(options={"maxiter": 1})
+    finally:
+        m.close()
+    if name == "tolerance":
+        assert rec.plans[0].tolerance == value and rec.plans[0].auto
+    else:
+        assert rec.plans and _fields_reached(rec.plans, name, value), rec.plans
+    # the editor's own controls replace those fields, and the rest stays
+    m = EditorModel(VOL, CAM, TF, rec, size=CAM.size, sampling=Sampling(**kw), bins=40)
+    assert m.sampling.bins == 40 and m.bins == 40
+    if name != "bins":
+        assert getattr(m.sampling, name) == getattr(Sampling(**kw), name)
+
+
+def test_the_energy_chooses_its_plan_without_a_histogram():
+    # a backend with plan(): choosing "auto" costs the probe, not an extra pass
+    obj = energy.Objective(SMOOTH, TF, CAM, renderer="reference", bins=64)
+    obj(gradient=None)
+    assert obj.passes == 1 and not obj.plans()[0].auto
+    plan, report = vdtf.ReferenceRenderer().plan(SMOOTH, TF, CAM, bins=64)
+    assert plan == obj.plans()[0] and report["error_estimate"] == obj.error_estimate()
+    fixed, none = vdtf.ReferenceRenderer().plan(SMOOTH, TF, CAM, slices=9)
+    assert (fixed.slices, fixed.integration, none) == (9, "sampled", None)
+    with pytest.raises(ValueError, match="goal"):
+        vdtf.ReferenceRenderer().plan(SMOOTH, TF, CAM, goal="sound")
+
+
 _BATCH_PLANS = []
 
 

@@ -385,7 +385,14 @@ class Objective:
                 self.plan_reports = [None for _ in self.cameras]
             else:
                 plans, reports = [], []
+                planner = getattr(self.backend, "plan", None)
                 for cam in self.cameras:
+                    if callable(planner):  # the backend chooses without computing a VH
+                        plan, report = planner(self.volume, self.tf, cam, sampling=s)
+                        plans.append(plan)
+                        reports.append(report)
+                        continue
+                    # a backend without plan(): the plan its own "auto" call reports
                     hist = self._call(self.backend.visibility_histogram, self.tf, cam,
                                       sampling=s)
                     info = getattr(hist, "info", {}) or {}

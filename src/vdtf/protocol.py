@@ -259,7 +259,35 @@ class BackendBase:
         info.setdefault("bricks", 1)
         return info
 
+    def _histogram_run(self, volume, tf):
+        return lambda cam, plan: self._histogram(volume, tf, cam, plan).values
+
     # ---- the public methods -----------------------------------------------------------------
+
+    def plan(self, volume, tf, camera, *, sampling=None, goal="histogram", **options):
+        """The fixed plan a call would run, without running it: ``(Sampling, report)``.
+
+        Under ``slices="auto"`` the plan :func:`vdtf.accuracy.choose` picks for ``goal``
+        (``"histogram"``: the VH's tolerance, also that of the gradient and the energy;
+        ``"image"``: an image's, unshaded) and its :class:`~vdtf.accuracy.AutoReport`, cached
+        as the calls' own are; a fixed plan comes back resolved with ``report`` ``None``. The
+        energy chooses its plan once with this (no histogram is computed for it).
+        """
+        s = self._sampling(sampling, options, "plan")
+        camera = self._final_camera(camera)
+        if goal == "image":
+            options = dict(colormap=resolve_colormap(None, tf), shading=False,
+                           filtering="shader", method="auto")
+
+            def run(cam, plan):
+                return self._render(volume, tf, cam, plan, background=None, **options)
+
+            return self._plan(volume, tf, camera, s, "image", run,
+                              render_options={"shading": False, "method": "auto"},
+                              method="auto")
+        if goal != "histogram":
+            raise ValueError(f"goal must be 'histogram' or 'image', got {goal!r}")
+        return self._plan(volume, tf, camera, s, "histogram", self._histogram_run(volume, tf))
 
     def visibility_histogram(self, volume, tf, camera, *, sampling=None, **options):
         """The visibility histogram (paper eq. 4) of ``volume`` under ``tf`` seen by ``camera``.
@@ -288,10 +316,8 @@ class BackendBase:
         s = self._sampling(sampling, options, "visibility_histogram")
         camera = self._final_camera(camera)
 
-        def run(cam, plan):
-            return self._histogram(volume, tf, cam, plan).values
-
-        plan, report = self._plan(volume, tf, camera, s, "histogram", run)
+        plan, report = self._plan(volume, tf, camera, s, "histogram",
+                                  self._histogram_run(volume, tf))
         vh = self._histogram(volume, tf, camera, plan)
         self._report(vh.info, plan, report)
         return vh
@@ -304,10 +330,8 @@ class BackendBase:
         s = self._sampling(sampling, options, "visibility_gradient")
         camera = self._final_camera(camera)
 
-        def run(cam, plan):
-            return self._histogram(volume, tf, cam, plan).values
-
-        plan, report = self._plan(volume, tf, camera, s, "histogram", run)
+        plan, report = self._plan(volume, tf, camera, s, "histogram",
+                                  self._histogram_run(volume, tf))
         vg = self._gradient(volume, tf, camera, importance, plan, normalized)
         self._report(vg.histogram.info, plan, report)
         return vg
@@ -343,10 +367,7 @@ class BackendBase:
         s = self._sampling(sampling, options, "transmittance")
         camera = self._final_camera(camera)
 
-        def run(cam, plan):
-            return self._histogram(volume, tf, cam, plan).values
-
-        plan, _ = self._plan(volume, tf, camera, s, "histogram", run)
+        plan, _ = self._plan(volume, tf, camera, s, "histogram", self._histogram_run(volume, tf))
         return self._transmittance(volume, tf, camera, plan)
 
     # the 2D spellings of the second round: the same methods with pair bins

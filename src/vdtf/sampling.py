@@ -64,8 +64,6 @@ VH_TOLERANCE = 2e-3
 #: the converged image (1e-3: a quarter of an 8-bit level).
 IMAGE_TOLERANCE = 1e-3
 
-_UNSET = object()
-
 
 @dataclass(frozen=True, eq=False)
 class Sampling:
@@ -192,7 +190,7 @@ class Sampling:
             if key not in names:
                 raise TypeError(f"unexpected sampling keyword {key!r}; a vdtf.Sampling has "
                                 f"{', '.join(names)}")
-            if value is not None and value is not _UNSET:
+            if value is not None:
                 given[key] = value
         return dataclasses.replace(sampling, **given) if given else sampling
 
@@ -253,7 +251,6 @@ class Sampling:
     __hash__ = None
 
     def __repr__(self):
-        default = Sampling.__new__(Sampling)
         parts = []
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
@@ -261,7 +258,6 @@ class Sampling:
                 parts.append(f"{f.name}=<mask {v.shape}>")
             elif v != f.default:
                 parts.append(f"{f.name}={v!r}")
-        del default
         return f"Sampling({', '.join(parts)})"
 
 

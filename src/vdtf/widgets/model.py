@@ -56,6 +56,30 @@ class _Model:
         self.background = check_color(background, "background")
         self._camera = camera.with_size(self.size)
 
+    def _take_sampling(self, sampling, defaults, **given):
+        """Keep ``sampling`` (a :class:`vdtf.Sampling`: every field the passes take) as the
+        base of :attr:`sampling`, and set the editor's own live fields (``bins``, ``slices``,
+        ``integration``, ``tolerance``, which its controls change) from the keywords, else
+        from ``sampling``, else from ``defaults``."""
+        from ..sampling import Sampling
+
+        base = Sampling.merge(sampling, **{k: v for k, v in given.items() if v is not None})
+        for name, default in defaults.items():
+            value = getattr(base, name)
+            if given.get(name) is None and (sampling is None or value is None):
+                value = default
+            setattr(self, name, value)
+        self._base_sampling = base
+
+    @property
+    def sampling(self):
+        """The :class:`vdtf.Sampling` of every pass: the one given (``sampling=``) with the
+        editor's live ``bins``, ``slices``, ``integration`` and ``tolerance``; the region is
+        the editor's own (:attr:`region`)."""
+        return self._base_sampling.replace(bins=self.bins, slices=self.slices,
+                                           integration=self.integration,
+                                           tolerance=self.tolerance, region=None)
+
     def _open(self, renderer):
         from ..backend import as_backend
 
@@ -159,10 +183,13 @@ class EditorModel(_Model):
     renderer : None, "auto", "gpu", "reference" or Renderer, optional
         As :func:`vdtf.backend.open_renderer` resolves it; a renderer created here is released
         by :meth:`close`.
+    sampling : Sampling, optional
+        Every field the passes take; ``bins``, ``slices``, ``integration`` and ``tolerance``
+        replace its fields, and the region is the model's own (``region=``).
     bins : int, optional
-        Histogram bins (and TF table size).
-    slices : int, optional
-        View-aligned slices.
+        Histogram bins (and TF table size; default 128).
+    slices : int or "auto", optional
+        View-aligned slices (default ``"auto"``).
     size : (int, int), optional
         Image size ``(width, height)`` in pixels.
     colormap : str or array_like, optional
@@ -223,12 +250,12 @@ class EditorModel(_Model):
     >>> m.close()
     """
 
-    def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=128, slices="auto",
+    def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=None, slices=None,
                  size=(256, 256), colormap=None, background=_plot.DEFAULT_BACKGROUND,
                  weights=(0.5, 0.5, 1.0), region=None, shading=False,
-                 integration="auto", tolerance=None):
-        from ..sampling import check_flag, check_integration
-        from ..validation import check_bins, check_slices_or_auto, check_tolerance
+                 integration=None, tolerance=None, sampling=None):
+        from ..sampling import check_flag
+        from ..validation import check_bins
 
         self._setup(volume, camera, size, colormap, background, weights)
         if tf is None:
@@ -238,13 +265,14 @@ class EditorModel(_Model):
         if not isinstance(tf, GaussianMixture):
             raise TypeError(f"tf must be a vdtf.GaussianMixture (the editor has one slider row "
                             f"per Gaussian), got {type(tf).__name__}")
-        self.bins = check_bins(bins)
-        self.slices = check_slices_or_auto(slices)
-        self.tolerance = check_tolerance(tolerance)
+        self._take_sampling(sampling, dict(bins=128, slices="auto", integration="auto",
+                                           tolerance=None),
+                            bins=bins, slices=slices, integration=integration,
+                            tolerance=tolerance)
+        self.bins = check_bins(self.bins)
         self._tf = tf
         self._target = tf
         self.shading = check_flag(shading, "shading")
-        self.integration = check_integration(integration, allow_auto=True)
         self._region = None
         self._region = self._check_region(region)      # before a renderer is opened
         self._open(renderer)
@@ -309,14 +337,6 @@ class EditorModel(_Model):
             return mask
         return tuple(int(v) for v in checked.box)
 
-    @property
-    def sampling(self):
-        """The :class:`vdtf.Sampling` of every pass: ``bins``, ``slices`` (``"auto"`` by
-        default), ``integration`` and ``tolerance``."""
-        from ..sampling import Sampling
-
-        return Sampling(bins=self.bins, slices=self.slices, integration=self.integration,
-                        tolerance=self.tolerance)
 
     def set_view(self, azimuth, elevation):
         """Orbit the camera to ``azimuth``/``elevation`` (degrees), keeping its projection,
@@ -501,6 +521,8 @@ class Editor2DModel(_Model):
     bins : (int, int)
         ``(Nv, Ng)``.
     slices : int or "auto"
+    sampling : Sampling, optional
+        As :class:`EditorModel`'s.
     size : (int, int)
     colormap : optional
     background : colour
@@ -531,11 +553,12 @@ class Editor2DModel(_Model):
     >>> m.close()
     """
 
-    def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=(128, 32),
-                 slices="auto", size=(256, 256), colormap=None,
-                 background=_plot.DEFAULT_BACKGROUND, weights=(0.5, 0.5, 1.0), tolerance=None):
+    def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=None,
+                 slices=None, size=(256, 256), colormap=None,
+                 background=_plot.DEFAULT_BACKGROUND, weights=(0.5, 0.5, 1.0), tolerance=None,
+                 sampling=None):
         from ..transfer2d import GaussianMixture2D
-        from ..validation import check_bins_2d, check_slices_or_auto, check_tolerance
+        from ..validation import check_bins_2d
 
         self._setup(volume, camera, size, colormap, background, weights)
         if tf is None:
@@ -545,10 +568,11 @@ class Editor2DModel(_Model):
         if not isinstance(tf, GaussianMixture2D):
             raise TypeError(f"tf must be a vdtf.GaussianMixture2D (one slider row per bell), "
                             f"got {type(tf).__name__}")
-        self.bins = check_bins_2d(bins)
-        self.slices = check_slices_or_auto(slices)
-        self.tolerance = check_tolerance(tolerance)
-        self.integration = "sampled"     # the 2D passes sample the slice planes
+        # the 2D passes sample the slice planes
+        self._take_sampling(sampling, dict(bins=(128, 32), slices="auto",
+                                           integration="sampled", tolerance=None),
+                            bins=bins, slices=slices, tolerance=tolerance)
+        self.bins = check_bins_2d(self.bins)
         self._tf = tf
         self._target = tf
         self._open(renderer)
@@ -585,14 +609,6 @@ class Editor2DModel(_Model):
         theta[i, PARAMS_2D.index(key)] = float(value)
         self.set_tf(self._tf.with_params(theta.ravel()), target=True)
 
-    @property
-    def sampling(self):
-        """The :class:`vdtf.Sampling` of every pass (2D bins, ``slices`` ``"auto"`` by
-        default)."""
-        from ..sampling import Sampling
-
-        return Sampling(bins=self.bins, slices=self.slices, integration=self.integration,
-                        tolerance=self.tolerance)
 
     def compute(self):
         """Render the image and measure the 2D VH and the shares for the current state (the

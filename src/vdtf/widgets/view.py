@@ -204,8 +204,12 @@ class TransferFunctionEditor(_Lifetime):
     renderer : None, "auto", "gpu", "reference" or Renderer, optional
         ``None``/``"auto"``: the GPU renderer if OpenGL works here, else the numpy reference
         (see :func:`open_renderer`). A renderer created here is released by :meth:`close`.
+    sampling : Sampling, optional
+        Every field the passes take (:class:`vdtf.Sampling`); ``bins``, ``slices``,
+        ``integration`` and ``tolerance`` below replace its fields (the editor's controls
+        change those), and the region is the editor's own (``region=``).
     bins : int, optional
-        Histogram bins (and TF table size).
+        Histogram bins (and TF table size; default 128).
     slices : int or "auto", optional
         View-aligned slices; ``"auto"`` (default): the plan that meets ``tolerance``, chosen
         when the view, the sampling or the bells change and kept while a slider moves
@@ -320,15 +324,16 @@ class TransferFunctionEditor(_Lifetime):
     >>> ed.close()
     """
 
-    def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=128, slices="auto",
+    def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=None, slices=None,
                  size=(256, 256), colormap=None, background=_plot.DEFAULT_BACKGROUND,
                  weights=(0.5, 0.5, 1.0), region=None, shading=False,
-                 integration="auto", tolerance=None):
+                 integration=None, tolerance=None, sampling=None):
         w = _ipywidgets()
         self.model = EditorModel(volume, camera, tf, renderer, bins=bins, slices=slices,
                                  size=size, colormap=colormap, background=background,
                                  weights=weights, region=region, shading=shading,
-                                 integration=integration, tolerance=tolerance)
+                                 integration=integration, tolerance=tolerance,
+                                 sampling=sampling)
         m = self.model
         self._holding = 0     # >0 inside hold(): redraw once at the end
         self._syncing = 0     # >0 while the sliders follow the TF: ignore their events
@@ -944,6 +949,8 @@ class TransferFunction2DEditor(_Lifetime):
     bins : (int, int)
         ``(Nv, Ng)``.
     slices : int or "auto"
+    sampling : Sampling, optional
+        As :class:`TransferFunctionEditor`'s.
     size : (int, int)
     colormap : optional
     background : colour
@@ -969,13 +976,14 @@ class TransferFunction2DEditor(_Lifetime):
     (0.2, (16, 8))
     """
 
-    def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=(128, 32),
-                 slices="auto", size=(256, 256), colormap=None,
-                 background=_plot.DEFAULT_BACKGROUND, weights=(0.5, 0.5, 1.0), tolerance=None):
+    def __init__(self, volume, camera=None, tf=None, renderer=None, *, bins=None,
+                 slices=None, size=(256, 256), colormap=None,
+                 background=_plot.DEFAULT_BACKGROUND, weights=(0.5, 0.5, 1.0), tolerance=None,
+                 sampling=None):
         w = _ipywidgets()
         self.model = Editor2DModel(volume, camera, tf, renderer, bins=bins, slices=slices,
                                    size=size, colormap=colormap, background=background,
-                                   weights=weights, tolerance=tolerance)
+                                   weights=weights, tolerance=tolerance, sampling=sampling)
         self._syncing = 0
         self._closed = False
         W, H = self.size
