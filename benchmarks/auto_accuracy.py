@@ -27,15 +27,13 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 from pathlib import Path
 
-import numpy as np
 
 import vdtf
 from vdtf.accuracy import histogram_error
-from bench_common import available_datasets, print_table, save_figure, write_csv
+from bench_common import (available_datasets, median_time, print_table, save_figure,
+                          write_csv)
 
 HERE = Path(__file__).resolve().parent
 
@@ -61,16 +59,6 @@ def plans():
 def label(plan):
     k = plan.get("substeps", 1)
     return f"{plan['integration']} {plan['slices']}" + (f"×{k}" if k > 1 else "")
-
-
-def median_time(fn, repeats=3):
-    fn()
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times), out
 
 
 def run_case(backend, vol, tf, cam, tols, bins):

@@ -60,6 +60,22 @@ def scene_arguments(ap, output, views=((30.0, 20.0),)):
     ap.add_argument("--output", type=Path, default=output)
 
 
+def median_time(fn, repeats=3):
+    """``(median seconds, last result)`` of ``repeats`` calls of ``fn`` after one warm-up call
+    (which compiles, uploads and fills the caches)."""
+    import statistics
+    import time
+
+    fn()
+    times = []
+    out = None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
 def write_csv(path, rows, fieldnames=None):
     """Write ``rows`` (dicts) to ``path`` as CSV, columns in the first row's order unless
     ``fieldnames`` gives them."""

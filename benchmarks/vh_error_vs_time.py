@@ -35,16 +35,14 @@ from __future__ import annotations
 import argparse
 import csv
 import itertools
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 import vdtf
 from vdtf import reference
-from bench_common import save_figure
+from bench_common import median_time, save_figure
 from pyvista_timing import pyvista_time
 
 HERE = Path(__file__).resolve().parent
@@ -70,14 +68,7 @@ def transfer_function(name):
     return vdtf.GaussianMixture([0.33, 0.55, 0.8], [0.05, 0.05, 0.06], [0.1, 0.3, 0.9])
 
 
-def timed(fn, repeats):
-    fn()  # warm-up: compile, upload
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times), out
+timed = median_time  # (median seconds, result) after a warm-up: compile, upload
 
 
 def l1(p, q):

@@ -23,15 +23,13 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
 import vdtf
-from bench_common import load_dataset, print_table, write_csv
+from bench_common import load_dataset, median_time, print_table, write_csv
 from pyvista_timing import pyvista_time
 
 HERE = Path(__file__).resolve().parent
@@ -85,13 +83,7 @@ def main(argv=None):
         ref = eight_bit(r.render(vol, TF, cam, slices=args.converged, integration="sampled"))
 
         def timed(fn):
-            fn()
-            times = []
-            for _ in range(args.repeats):
-                t0 = time.perf_counter()
-                out = fn()
-                times.append(time.perf_counter() - t0)
-            return statistics.median(times), out
+            return median_time(fn, args.repeats)
 
         fixed = []
         for n in STEPS:

@@ -33,13 +33,12 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import vdtf
-from bench_common import available_datasets, print_table, scene_arguments, write_csv
+from bench_common import (available_datasets, median_time, print_table, scene_arguments,
+                          write_csv)
 from pyvista_timing import pyvista_time
 
 HERE = Path(__file__).resolve().parent
@@ -58,13 +57,8 @@ def transfer_function(name):
 
 
 def timed(fn, repeats):
-    fn()  # warm-up: compile, upload, brick grid
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+    """Median seconds after a warm-up (compile, upload, brick grid)."""
+    return median_time(fn, repeats)[0]
 
 
 def main(argv=None):
