@@ -13,6 +13,10 @@ For each case (volume × transfer function × view) the script computes the conv
   (a repeated call: the plan is cached);
 * the cheapest fixed plan that meets the tolerance, and today's old default (sampled, 256).
 
+With ``--oracle`` it times nothing and instead checks the GPU against the float64 reference at
+equal settings: for each case, auto's plan at each tolerance run on both backends (their
+relative L1 distance), beside auto's distance to the converged VH (``results/auto_oracle.csv``).
+
 It prints a Markdown table per tolerance (the targets of docs/accuracy.md: achieved error
 ≤ 1.5× the tolerance; auto's time ≤ 1.5× the cheapest fixed plan that meets it), writes
 ``results/auto_accuracy.csv`` and a plot of every case's error-vs-time frontier with auto's
@@ -98,11 +102,20 @@ def main(argv=None):
     ap.add_argument("--views", nargs="+", default=["30,20", "120,-10"])
     ap.add_argument("--renderer", choices=("gpu", "reference"), default="gpu")
     ap.add_argument("--toy", action="store_true", help="every 8th voxel (for the tests)")
+    ap.add_argument("--oracle", action="store_true",
+                    help="check auto's plans on the GPU against the float64 reference instead "
+                         "of timing")
     ap.add_argument("--output", type=Path, default=HERE / "results")
     args = ap.parse_args(argv)
     args.output.mkdir(parents=True, exist_ok=True)
     views = [tuple(float(v) for v in text.split(",")) for text in args.views]
     backend, owned = vdtf.backend.as_backend(args.renderer)
+    if args.oracle:
+        try:
+            return oracle(backend, args, views)
+        finally:
+            if owned:
+                backend.release()
     rows, frontiers = [], []
     try:
         for name, vol in available_datasets(args.datasets, toy=args.toy):
@@ -147,6 +160,36 @@ def main(argv=None):
         print(f"achieved error over 1.5× the tolerance: {len(over)} of {len(sel)}; over 2×: "
               f"{sum(r['auto_error'] > 2 * tol for r in sel)}")
     plot(frontiers, args.output / "auto_accuracy.png")
+    return rows
+
+
+def oracle(backend, args, views):
+    """GPU against the float64 reference at auto's plans, and auto against the converged VH."""
+    ref = vdtf.ReferenceRenderer()
+    rows = []
+    for name, vol in available_datasets(args.datasets, toy=args.toy):
+        for tf_name, tf in transfer_functions().items():
+            for az, el in views:
+                cam = vdtf.Camera.orbit(az, el, size=(args.size, args.size))
+                truth = backend.visibility_histogram(vol, tf, cam, bins=args.bins, slices=1024,
+                                                     integration="quadratic", substeps=4).values
+                for tol in args.tolerances:
+                    plan, _ = backend.plan(vol, tf, cam, bins=args.bins, tolerance=tol)
+                    gpu = backend.visibility_histogram(vol, tf, cam, sampling=plan).values
+                    oracle_vh = ref.visibility_histogram(vol, tf, cam, sampling=plan).values
+                    rows.append(dict(
+                        case=f"{name} {tf_name} {az:g},{el:g}", tolerance=tol,
+                        plan=f"{plan.integration} {plan.slices}x{plan.substeps}",
+                        gpu_vs_reference=histogram_error(gpu, oracle_vh),
+                        auto_vs_converged=histogram_error(gpu, truth)))
+                    r = rows[-1]
+                    print(f"{r['case']} tol {tol:g}: {r['plan']}: GPU vs reference "
+                          f"{r['gpu_vs_reference']:.1e}, vs converged "
+                          f"{r['auto_vs_converged']:.1e}", flush=True)
+    write_csv(args.output / "auto_oracle.csv", rows)
+    worst = max(r["gpu_vs_reference"] for r in rows)
+    print(f"\nGPU against the float64 reference at auto's plans: at most {worst:.1e} "
+          f"(relative L1) over {len(rows)} plans")
     return rows
 
 

@@ -169,6 +169,12 @@ def test_auto_accuracy_tabulates_auto_against_every_fixed_plan(tmp_path, gl_cont
     for r in rows:   # the error is measured against the converged VH, and auto meets it
         assert float(r["auto_error"]) <= 1.5 * float(r["tolerance"]), r
     assert (tmp_path / "auto_accuracy.png").stat().st_size > 0
+    # --oracle: auto's plans on the GPU against the float64 reference at equal settings
+    text = _run("auto_accuracy.py", "--oracle", "--datasets", "tooth", "--toy", "--size", "16",
+                "--tolerances", "1e-2", "--views", "30,20", "--output", str(tmp_path))
+    with open(tmp_path / "auto_oracle.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 and all(float(r["gpu_vs_reference"]) < 1e-4 for r in rows)
 
 
 def test_demo_accuracy_compares_the_demo_with_a_converged_render(tmp_path, gl_context):
