@@ -80,6 +80,21 @@ class _Model:
                                            integration=self.integration,
                                            tolerance=self.tolerance, region=None)
 
+    def _design(self, fn, **kwargs):
+        """``fn`` (:func:`vdtf.optimize` or :func:`vdtf.explore`) from the current TF with the
+        model's backend, target, weights and sampling unless ``kwargs`` give them; its result
+        becomes the TF (``O`` stays) and :attr:`last_result`, and the plans are chosen again
+        for it."""
+        kwargs.setdefault("target", self._target)
+        kwargs.setdefault("weights", self.weights)
+        kwargs.setdefault("sampling", self.sampling)
+        kwargs.setdefault("renderer", self._renderer)
+        res = fn(self.volume, self._tf, self._camera, **kwargs)
+        self.last_result = res
+        self.set_tf(res.tf, target=False)
+        self.refine()
+        return res
+
     def _open(self, renderer):
         from ..backend import as_backend
 
@@ -475,14 +490,7 @@ class EditorModel(_Model):
         """
         from ..optimization import optimize
 
-        kwargs.setdefault("target", self._target)
-        kwargs.setdefault("weights", self.weights)
-        kwargs.setdefault("sampling", self.sampling)
-        res = optimize(self.volume, self._tf, self._camera, renderer=self._renderer, **kwargs)
-        self.last_result = res
-        self.set_tf(res.tf, target=False)
-        self.refine()                # a new transfer function: its own plans
-        return res
+        return self._design(optimize, **kwargs)
 
     def explore(self, parameter, direction=+1, **kwargs):
         """Run :func:`vdtf.explore` on one parameter and make its result the TF (``O`` stays).
@@ -496,15 +504,7 @@ class EditorModel(_Model):
         """
         from ..optimization import explore
 
-        kwargs.setdefault("target", self._target)
-        kwargs.setdefault("weights", self.weights)
-        kwargs.setdefault("sampling", self.sampling)
-        res = explore(self.volume, self._tf, self._camera, parameter=parameter,
-                      direction=direction, renderer=self._renderer, **kwargs)
-        self.last_result = res
-        self.set_tf(res.tf, target=False)
-        self.refine()
-        return res
+        return self._design(explore, parameter=parameter, direction=direction, **kwargs)
 
 
 class Editor2DModel(_Model):
@@ -627,11 +627,4 @@ class Editor2DModel(_Model):
         ``kwargs`` give them; keywords go to :func:`vdtf.optimize`. Returns the result."""
         from ..optimization import optimize
 
-        kw = dict(renderer=self._renderer, sampling=self.sampling, weights=self.weights,
-                  target=self._target)
-        kw.update(kwargs)
-        res = optimize(self.volume, self._tf, self._camera, **kw)
-        self.last_result = res
-        self.set_tf(res.tf, target=False)
-        self.refine()
-        return res
+        return self._design(optimize, **kwargs)
