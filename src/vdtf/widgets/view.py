@@ -71,6 +71,13 @@ class _Lifetime:
     colormap = _forward("colormap", "The colour map of the image (``None``: the TF's, or each "
                                     "bell in its own colour).")
     background = _forward("background", "The colour behind the image (RGB floats).")
+    backend = _forward("backend", "The backend object (:class:`vdtf.Renderer` or "
+                                  ":class:`vdtf.ReferenceRenderer`, the same as "
+                                  ":attr:`renderer`); ``.description`` says which.",
+                       settable=False)
+    backend_description = _forward("backend_description", "``\"gpu: <GL renderer "
+                                   "string>\"`` or ``\"reference (numpy)\"``: the backend's "
+                                   "description (kept after :meth:`close`).", settable=False)
     bins = _forward("bins", "Histogram bins of every pass.")
     slices = _forward("slices", "View-aligned slices of every pass.")
     vh = _forward("vh", "The current visibility histogram.")
@@ -438,13 +445,6 @@ class TransferFunctionEditor(_Lifetime):
 
     # ------------------------------------------------------------------ properties
     region_vh = _forward("region_vh", "The VH of :attr:`region`, or ``None`` without one.")
-    backend = _forward("backend", "The backend object (:class:`vdtf.Renderer` or "
-                                  ":class:`vdtf.ReferenceRenderer`, the same as "
-                                  ":attr:`renderer`); ``.description`` says which.",
-                       settable=False)
-    backend_description = _forward("backend_description", "``\"gpu: <GL renderer "
-                                   "string>\"`` or ``\"reference (numpy)\"``: the backend's "
-                                   "description (kept after :meth:`close`).", settable=False)
 
     @property
     def tf(self) -> GaussianMixture:
@@ -1007,13 +1007,6 @@ class TransferFunction2DEditor(_Lifetime):
         self.update()
 
     weights = _forward("weights", "The optimizer's ``(β1, β2, β3)``.")
-    backend = _forward("backend", "The backend object (:class:`vdtf.Renderer` or "
-                                  ":class:`vdtf.ReferenceRenderer`, the same as "
-                                  ":attr:`renderer`); ``.description`` says which.",
-                       settable=False)
-    backend_description = _forward("backend_description", "``\"gpu: <GL renderer "
-                                   "string>\"`` or ``\"reference (numpy)\"``: the backend's "
-                                   "description (kept after :meth:`close`).", settable=False)
 
     @property
     def camera(self) -> Camera:
