@@ -73,7 +73,7 @@ import numpy as np
 
 from .validation import MAX_SLICES, MAX_SUBSTEPS
 
-__all__ = ["choose", "histogram_error", "image_error", "SAFETY", "PROBE_STRIDE",
+__all__ = ["choose", "describe_plan", "histogram_error", "image_error", "SAFETY", "PROBE_STRIDE",
            "PIECE_SLICES", "SAMPLED_SLICES", "ORDERS", "AutoReport", "CACHE_SIZE"]
 
 #: The plan's predicted error must be below ``tolerance / SAFETY``.
@@ -118,6 +118,25 @@ def image_error(img, reference) -> float:
     a = np.asarray(img, dtype=np.float64)
     b = np.asarray(reference, dtype=np.float64)
     return float(np.mean(np.abs(a - b)))
+
+
+def describe_plan(info) -> str:
+    """A plan in words, from a result's ``info`` (or any mapping with ``slices``,
+    ``integration``, ``substeps``, ``error_estimate``): what the command line and the editor
+    print.
+
+    Examples
+    --------
+    >>> describe_plan({"slices": 16, "integration": "quadratic", "substeps": 2,
+    ...                "error_estimate": 3e-4})
+    '16 slices, quadratic x2, est. error 3.0e-04'
+    """
+    text = f"{info.get('slices')} slices, {info.get('integration')}"
+    if info.get("substeps") not in (None, 1):
+        text += f" x{info['substeps']}"
+    if info.get("error_estimate") is not None:
+        text += f", est. error {info['error_estimate']:.1e}"
+    return text
 
 
 class AutoReport(dict):

@@ -178,13 +178,10 @@ class _DeprecatedTarget(argparse.Action):
 
 
 def _plan_text(info):
-    """The plan of a result's ``info`` in words: slices, integration, error estimate."""
-    text = f"{info.get('slices')} slices, {info.get('integration')}"
-    if info.get("substeps") not in (None, 1):
-        text += f" x{info['substeps']}"
-    if info.get("error_estimate") is not None:
-        text += f", est. error {info['error_estimate']:.1e}"
-    return text
+    """The plan of a result's ``info`` in words (:func:`vdtf.accuracy.describe_plan`)."""
+    from .accuracy import describe_plan
+
+    return describe_plan(info)
 
 
 def _plan_record(info):

@@ -919,14 +919,9 @@ class TransferFunctionEditor(_Lifetime):
 
 def _plan_text(model):
     """The VH's plan in a few words: slices, integration and the error estimate."""
-    vh = model.vh
-    info = getattr(vh, "info", None) or {}
-    text = f"{info.get('slices')} slices {info.get('integration')}"
-    if info.get("substeps") not in (None, 1):
-        text += f"×{info['substeps']}"
-    if info.get("error_estimate") is not None:
-        text += f" (±{info['error_estimate']:.0e})"
-    return text
+    from ..accuracy import describe_plan
+
+    return describe_plan(getattr(model.vh, "info", None) or {})
 
 
 class TransferFunction2DEditor(_Lifetime):
