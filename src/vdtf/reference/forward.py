@@ -32,8 +32,11 @@ def _pixels(prep):
 
 
 def _forward(volume, plan, bins, interpolation, ext, colours=None, weights=None,
-             shading=False, min_transmittance=0.0, pixels=None, prep=None):
-    """One front-to-back sweep: VH, per-pixel alpha, optional colour and weighted sum."""
+             shading=False, min_transmittance=0.0, pixels=None, prep=None, stream=None):
+    """One front-to-back sweep: VH, per-pixel alpha, optional colour and weighted sum.
+
+    ``stream`` replaces the samples or pieces of :func:`_stream` (the 2D functions pass
+    theirs, with flat 2D bins); with ``shading`` its items carry the geometry."""
     w, h = plan.camera.size
     npix = w * h
     T = np.ones(npix)
@@ -43,8 +46,10 @@ def _forward(volume, plan, bins, interpolation, ext, colours=None, weights=None,
     lw = np.zeros(npix) if weights is not None else None
     count = 0
     grad = gradient_field(volume) if shading else None
-    for item in _stream(volume, plan, bins, interpolation, prep, geometry=shading,
-                        pixels=pixels):
+    if stream is None:
+        stream = _stream(volume, plan, bins, interpolation, prep, geometry=shading,
+                         pixels=pixels)
+    for item in stream:
         pix, b, r = item[:3]
         if min_transmittance > 0.0 and pix.size:
             go = T[pix] > min_transmittance  # early ray termination (image passes only)

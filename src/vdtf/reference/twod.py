@@ -11,9 +11,8 @@ from ..adjoint import VisibilityGradient, adjoint_weights, dtau_dopacity
 from ..sampling import (check_background, check_flag, check_min_transmittance, info_record,
                         prepare, resolve_colormap)
 from .adjoint import _adjoint_sweep
-from .forward import DESCRIPTION, _pixels, visibility_histogram  # noqa: F401 (the doctest's)
+from .forward import DESCRIPTION, _forward, _pixels, visibility_histogram  # noqa: F401 (doctest)
 from .geometry import _interpolate, samples
-from ..shading import gradient_field, shading_factor
 
 __all__ = ["visibility_histogram_2d", "visibility_gradient_2d", "render_2d", "samples_2d",
            "gradient_bins"]
@@ -73,42 +72,15 @@ def _setup_2d(volume, tf, camera, bins, slices, interpolation, opacity_unit, reg
 
 def _forward_2d(volume, prep, bins2d, weights=None, colours=None, min_transmittance=0.0,
                 shading=False):
-    plan = prep.plan
-    w, h = plan.camera.size
-    T = np.ones(w * h)
-    alpha = np.zeros(w * h)
-    lw = np.zeros(w * h) if weights is not None else None
-    rgb = np.zeros((w * h, 3)) if colours is not None else None
-    n = prep.bins
-    vh = np.zeros(n)
-    count = 0
-    ext = prep.extinction
-    grad = gradient_field(volume) if shading else None
-    for item in samples_2d(volume, plan, bins2d, prep.interpolation, pixels=_pixels(prep),
-                           geometry=shading):
-        pix, b, r = item[:3]
-        if min_transmittance > 0.0 and pix.size:
-            go = T[pix] > min_transmittance  # early ray termination (image passes only)
-            item = tuple(x[go] for x in item)
-            pix, b, r = item[:3]
-        if pix.size == 0:
-            continue
-        count += pix.size
-        e = ext[b] * r
-        c = T[pix] * -np.expm1(-e)
-        T[pix] *= np.exp(-e)
-        alpha[pix] += c
-        vh += np.bincount(b, weights=c, minlength=n)
-        if lw is not None:
-            lw[pix] += weights[b] * c
-        if rgb is not None:
-            if shading:  # the headlight factor of the 1D image pass, on the colour only
-                c = c * shading_factor(_interpolate(volume, item[3], prep.interpolation, grad),
-                                       -item[4])
-            rgb[pix] += c[:, None] * colours[b]
-    if colours is not None:
-        return vh, alpha, rgb, count
-    return vh, alpha, lw, count
+    """:func:`~vdtf.reference.forward._forward` over the 2D samples (flat bins ``b·Ng + c``):
+    ``(vh, alpha, rgb, count)`` with ``colours``, else ``(vh, alpha, weighted sum, count)``."""
+    stream = samples_2d(volume, prep.plan, bins2d, prep.interpolation, pixels=_pixels(prep),
+                        geometry=shading)
+    vh, alpha, rgb, lw, count = _forward(volume, prep.plan, prep.bins, prep.interpolation,
+                                         prep.extinction, colours=colours, weights=weights,
+                                         shading=shading, min_transmittance=min_transmittance,
+                                         stream=stream)
+    return (vh, alpha, rgb, count) if colours is not None else (vh, alpha, lw, count)
 
 
 def render_2d(volume, tf, camera, *, bins=(256, 64), slices=256, colormap=None,
