@@ -97,6 +97,26 @@ bool brick_visible(ivec3 b) {
 }
 #endif
 
+#ifdef BRICKED
+// Bricked passes (vdtf/gl/bricked.py): the volume goes up brick by brick, and each dispatch
+// takes only the samples (or pre-integration segments) of the brick it holds. Positions stay in
+// the whole volume's voxel coordinates (the ray, the box test, the slice planes and the walk's
+// boundaries are computed exactly as without bricks); only the fetches subtract the texture's
+// offset, an integer, which float32 subtracts exactly below 2^24, so the interpolation weights,
+// and hence the values, are those of the whole volume's texture.
+uniform ivec3 u_tex_offset;  // voxel index (x, y, z) of the brick texture's texel 0
+uniform ivec3 u_tex_dims;    // its size (x, y, z)
+uniform ivec3 u_own_lo;      // the owner keys (owner_key()) this brick owns: [lo, hi) per axis
+uniform ivec3 u_own_hi;
+ivec3 c_tex_dims, c_own_lo, c_own_hi;
+vec3 c_tex_offset;
+#define TEX_DIMS c_tex_dims
+#define LOCAL(c) ((c) - c_tex_offset)
+#else
+#define TEX_DIMS c_dims
+#define LOCAL(c) (c)
+#endif
+
 // Whether pixel p (GL coordinates, row 0 at the bottom) belongs to the region being measured
 // (the whole image unless visibility_histogram(..., region=...) was given).
 bool in_region(ivec2 p) {
@@ -320,6 +340,7 @@ vec2 c_filter_scale;
 #endif
 
 float interpolate(vec3 c) {
+    c = LOCAL(c);
 #if HW_FILTER && FILTER_PAIRS
     // the layer is a whole number, which the array texture takes as it is
     float kz = min(floor(c.z), float(c_dims.z - 2));
@@ -330,7 +351,7 @@ float interpolate(vec3 c) {
            + (c_filter_scale.y - c_range.x);
 #elif INTERP_LINEAR && CELL_LAYOUT
     // the same arithmetic as below, on the same corners
-    ivec3 i0 = min(ivec3(floor(c)), c_dims - 2);
+    ivec3 i0 = min(ivec3(floor(c)), TEX_DIMS - 2);
     vec3 f = c - vec3(i0);
 #if CELL_LAYOUT == 2
     uvec2 t = texelFetch(u_volume, i0, 0).rg;
@@ -349,7 +370,7 @@ float interpolate(vec3 c) {
     float c11 = lerp(q1.z, q1.w, f.x);
     return lerp(lerp(c00, c10, f.y), lerp(c01, c11, f.y), f.z);
 #elif INTERP_LINEAR
-    ivec3 i0 = min(ivec3(floor(c)), c_dims - 2);
+    ivec3 i0 = min(ivec3(floor(c)), TEX_DIMS - 2);
     vec3 f = c - vec3(i0);
     float c00 = lerp(fetch(i0), fetch(i0 + ivec3(1, 0, 0)), f.x);
     float c10 = lerp(fetch(i0 + ivec3(0, 1, 0)), fetch(i0 + ivec3(1, 1, 0)), f.x);
@@ -357,7 +378,7 @@ float interpolate(vec3 c) {
     float c11 = lerp(fetch(i0 + ivec3(0, 1, 1)), fetch(i0 + ivec3(1, 1, 1)), f.x);
     return lerp(lerp(c00, c10, f.y), lerp(c01, c11, f.y), f.z);
 #else
-    ivec3 i = min(ivec3(floor(c + 0.5)), c_dims - 1);
+    ivec3 i = min(ivec3(floor(c + 0.5)), TEX_DIMS - 1);
     return fetch(i);
 #endif
 }
@@ -394,8 +415,9 @@ vec2 lerp2(vec2 a, vec2 b, float t) {
 }
 
 vec2 interpolate_vg(vec3 c) {
+    c = LOCAL(c);
 #if INTERP_LINEAR
-    ivec3 i0 = min(ivec3(floor(c)), c_dims - 2);
+    ivec3 i0 = min(ivec3(floor(c)), TEX_DIMS - 2);
     vec3 f = c - vec3(i0);
     vec2 c00 = lerp2(fetch_vg(i0), fetch_vg(i0 + ivec3(1, 0, 0)), f.x);
     vec2 c10 = lerp2(fetch_vg(i0 + ivec3(0, 1, 0)), fetch_vg(i0 + ivec3(1, 1, 0)), f.x);
@@ -403,7 +425,7 @@ vec2 interpolate_vg(vec3 c) {
     vec2 c11 = lerp2(fetch_vg(i0 + ivec3(0, 1, 1)), fetch_vg(i0 + ivec3(1, 1, 1)), f.x);
     return lerp2(lerp2(c00, c10, f.y), lerp2(c01, c11, f.y), f.z);
 #else
-    return fetch_vg(min(ivec3(floor(c + 0.5)), c_dims - 1));
+    return fetch_vg(min(ivec3(floor(c + 0.5)), TEX_DIMS - 1));
 #endif
 }
 
@@ -419,12 +441,59 @@ int gradient_bin(float g) {
 }
 #endif
 
+#ifdef BRICKED
+// Which brick a position belongs to: the cell (trilinear: floor, the top cell closed) or the
+// voxel (nearest) the interpolation reads, the same integer in every brick's dispatch, so
+// every sample and every pre-integration segment (which lies in one cell) has one owner.
+ivec3 owner_key(vec3 c) {
+#if INTERP_LINEAR
+    return clamp(ivec3(floor(c)), ivec3(0), c_dims - 2);
+#else
+    return clamp(ivec3(floor(c + 0.5)), ivec3(0), c_dims - 1);
+#endif
+}
+
+bool owned(vec3 c) {
+    ivec3 k = owner_key(c);
+    return all(greaterThanEqual(k, c_own_lo)) && all(lessThan(k, c_own_hi));
+}
+
+// The depth interval of ray r through this brick's box widened by a voxel (a conservative
+// clip: owned() decides), empty (y < x) where the ray misses it.
+vec2 brick_depths(Ray r) {
+    vec3 lo = vec3(c_own_lo) - 1.5, hi = vec3(c_own_hi) + 1.0;
+    float z0 = r.zlo, z1 = r.zhi;
+    for (int i = 0; i < 3; ++i) {
+        if (abs(r.g[i]) > 1e-30) {
+            float t0 = (lo[i] - r.a[i]) / r.g[i];
+            float t1 = (hi[i] - r.a[i]) / r.g[i];
+            z0 = max(z0, min(t0, t1));
+            z1 = min(z1, max(t0, t1));
+        } else if (r.a[i] < lo[i] || r.a[i] > hi[i]) {
+            return vec2(1.0, -1.0);
+        }
+    }
+    return vec2(z0, z1);
+}
+
+// The slices [k0, k1] that can hold this brick's samples of ray r (kr: the ray's own).
+ivec2 brick_slices(vec2 zb, ivec2 kr) {
+    if (zb.y < zb.x) return ivec2(0, -1);
+    int k0 = int(max(floor(zb.x / c_ds - 0.5) - 1.0, 0.0));
+    int k1 = int(min(ceil(zb.y / c_ds - 0.5) + 1.0, float(c_slices - 1)));
+    return ivec2(max(k0, kr.x), min(k1, kr.y));
+}
+#endif
+
 // Sample of ray r on the plane at depth z: false when outside the box or NaN; c receives the
 // sample's voxel coordinates.
 bool classify(Ray r, float z, out int bin, out vec3 c) {
     c = r.a + r.g * z;
     bin = 0;
     if (any(lessThan(c, vec3(0.0))) || any(greaterThan(c, vec3(c_dims - 1)))) return false;
+#ifdef BRICKED
+    if (!owned(c)) return false;
+#endif
 #ifdef TF2D
     vec2 vg = interpolate_vg(c);
     float v = vg.x;
@@ -503,8 +572,9 @@ vec3 fetch_gradient(ivec3 i) {
 
 // The same weights as interpolate(): trilinear from texelFetch, or the nearest voxel.
 vec3 interpolate_gradient(vec3 c) {
+    c = LOCAL(c);
 #if INTERP_LINEAR
-    ivec3 i0 = min(ivec3(floor(c)), c_dims - 2);
+    ivec3 i0 = min(ivec3(floor(c)), TEX_DIMS - 2);
     vec3 f = c - vec3(i0);
     vec3 c00 = mix(fetch_gradient(i0), fetch_gradient(i0 + ivec3(1, 0, 0)), f.x);
     vec3 c10 = mix(fetch_gradient(i0 + ivec3(0, 1, 0)), fetch_gradient(i0 + ivec3(1, 1, 0)), f.x);
@@ -512,7 +582,7 @@ vec3 interpolate_gradient(vec3 c) {
     vec3 c11 = mix(fetch_gradient(i0 + ivec3(0, 1, 1)), fetch_gradient(i0 + ivec3(1, 1, 1)), f.x);
     return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
 #else
-    return fetch_gradient(min(ivec3(floor(c + 0.5)), c_dims - 1));
+    return fetch_gradient(min(ivec3(floor(c + 0.5)), TEX_DIMS - 1));
 #endif
 }
 
@@ -725,6 +795,13 @@ bool next_segment(Ray r, inout Walk w) {
                 continue;
             }
 #endif
+#ifdef BRICKED
+            // a segment lies in one cell: the brick of its middle's cell owns all of it
+            if (!owned(r.a + r.g * (0.5 * (w.seg0 + w.seg1)))) {
+                w.carry = false;
+                continue;
+            }
+#endif
             return true;
         }
     }
@@ -861,7 +938,13 @@ void load_uniforms() {
     c_slices = u_slices + u_zero;
     c_bins = u_bins + u_zero;
     c_range = u_range + zero;
-    c_inv_dims = 1.0 / vec2(c_dims.xy);
+#ifdef BRICKED
+    c_tex_dims = u_tex_dims + u_zero;
+    c_tex_offset = vec3(u_tex_offset + u_zero);
+    c_own_lo = u_own_lo + u_zero;
+    c_own_hi = u_own_hi + u_zero;
+#endif
+    c_inv_dims = 1.0 / vec2(TEX_DIMS.xy);
 #ifdef HISTOGRAM
     c_fixed_scale = u_fixed_scale + zero;
 #endif

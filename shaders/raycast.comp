@@ -19,6 +19,10 @@
 //              the slice planes (WEIGHTS then stores the depth where the walk ended)
 //   QUADRATIC  with PREINT (integration="quadratic"): the value quadratic along each sub-piece
 //              (common.glsl); never with PREINT_TABLE
+//   BRICKED    one brick of a bricked pass (vdtf/gl/bricked.py): only the samples (segments) the
+//              brick owns, the per-pixel state carried from the brick before through g_carry
+//              (u_first: the first brick of the pass starts it), the histogram and gradient
+//              added to what the bricks before left
 //   PREINT_TABLE  with PREINT and BARE (the transmittance alone): a sub-piece composites as
 //              one sample whose optical depth comes from the integral table of the extinction,
 //              exactly what the per-bin split sums. (Images and histograms split: a table could
@@ -56,6 +60,12 @@ layout(binding = UNIT_DTAU) uniform sampler2D u_dtau;  // (bins x 1): 1 / (1 - m
 #ifdef SHARED_GRAD
 shared float s_grad[BINS];
 #endif
+#endif
+#ifdef BRICKED
+// per pixel: (tau, tau_err, T, alpha) and (rgb, -) of a forward pass; (tau_front, R, -, -) of
+// the adjoint
+layout(std430, binding = BINDING_CARRY) buffer Carry { vec4 g_carry[]; };
+uniform int u_first;
 #endif
 #if defined(WEIGHTS) || defined(ADJOINT)
 // optical depths at least this large are opaque samples (A = 1: the table holds 3e38), kept out
@@ -135,9 +145,47 @@ void main() {
     int run_bin = -1, run_len = 0;
     float run_c = 0.0;
 #endif
+#ifdef BRICKED
+    bool go = false;  // whether this invocation reads and writes the pixel's state
+#endif
     if (in_image) {
         Ray r = make_ray(vec2(px) + 0.5);
         ivec2 kr = slice_range(r);
+#ifdef BRICKED
+        vec2 zb = brick_depths(r);
+        bool touches = zb.y >= zb.x;
+        go = touches || u_first != 0;
+        if (go && u_first == 0) {
+#ifndef ADJOINT
+            vec4 s0 = g_carry[2 * pix];
+            tau = s0.x;
+            tau_err = s0.y;
+            T = s0.z;
+            alpha = s0.w;
+#ifdef COLOR
+            rgb = g_carry[2 * pix + 1].rgb;
+#endif
+#ifdef WEIGHTS
+            tau_sum = g_sums[pix].x;
+#ifdef PREINT
+            z_last = g_sums[pix].y;
+#else
+            k_last = int(g_sums[pix].y);
+#endif
+#endif
+            // a ray that ended in a brick before takes no more samples
+            if (T <= c_min_transmittance) touches = false;
+#endif
+        }
+#if defined(WEIGHTS) && defined(PREINT)
+        if (u_first != 0) {
+            vec2 zr0 = walk_range(r);
+            z_last = zr0.y > zr0.x ? zr0.y : zr0.x;
+        }
+#endif
+        kr = touches ? brick_slices(zb, kr) : ivec2(0, -1);
+        if (!touches) zb = vec2(1.0, -1.0);
+#endif
 #ifdef ADJOINT
         // Back to front, so that nothing cancels (docs/design.md §4 rewritten): with R the weighted
         // visibility of the samples behind k as if they started at T = 1,
@@ -148,12 +196,24 @@ void main() {
         vec2 fwd = g_sums[pix];
         float tau_front = fwd.x;
         float R = 0.0;
+#ifdef BRICKED
+        if (go && u_first == 0) {
+            vec2 s0 = g_carry[2 * pix].xy;
+            tau_front = s0.x;
+            R = s0.y;
+        }
+#endif
 #ifdef PREINT
         // back from the end of the forward pass's last segment (its sum counts all of it)
         vec2 zr = walk_range(r);
-        Walk w = walk_begin(r, fwd.y, zr.x);
+        float zstart = fwd.y;
+#ifdef BRICKED
+        zstart = min(zstart, zb.y);
+        zr.x = max(zr.x, zb.x);
+#endif
+        Walk w = walk_begin(r, zstart, zr.x);
         bool have = false;  // as in the forward walk: up to PIECES_PER_STEP pieces a step
-        while (fwd.y > zr.x && (have || next_subpiece(r, w, false))) {
+        while (zstart > zr.x && (have || next_subpiece(r, w, false))) {
           have = true;
           for (int p = 0; p < PIECES_PER_STEP && have; ++p) {
             int b;
@@ -164,7 +224,7 @@ void main() {
 #ifdef SKIP
         kr = visible_slice_range(r, kr);  // as the forward pass clipped it
 #endif
-        for (int k = int(fwd.y); k >= kr.x; --k) {
+        for (int k = min(int(fwd.y), kr.y); k >= kr.x; --k) {
             int b;
             vec3 pos;
             // a sample outside the box is left out by an if, not a continue (see the forward loop)
@@ -194,6 +254,9 @@ void main() {
 #elif defined(PREINT_TABLE)
         // the transmittance alone: one composite per sub-piece (see the defines above)
         vec2 zr = walk_range(r);
+#ifdef BRICKED
+        zr = vec2(max(zr.x, zb.x), min(zr.y, zb.y));
+#endif
         Walk w = walk_begin(r, zr.x, zr.y);
         while (zr.y > zr.x && next_subpiece(r, w, false)) {
             float e;
@@ -212,6 +275,10 @@ void main() {
 #else
 #ifdef PREINT
         vec2 zr = walk_range(r);
+#ifdef BRICKED
+        zr = vec2(max(zr.x, zb.x), min(zr.y, zb.y));
+        bool stopped = false;
+#endif
         Walk w = walk_begin(r, zr.x, zr.y);
         bool walking = zr.y > zr.x;
         bool have = false;  // whether the current sub-piece has pieces left
@@ -287,6 +354,9 @@ void main() {
 #endif
 #ifdef PREINT
                 walking = false;
+#ifdef BRICKED
+                stopped = true;
+#endif
 #endif
                 break;
             }
@@ -301,11 +371,26 @@ void main() {
 #endif
         }
 #if defined(PREINT) && defined(WEIGHTS)
+#ifdef BRICKED
+        if (stopped) z_last = w.z;  // else the end of the ray's range, set above
+#else
         z_last = zr.y > zr.x ? w.z : zr.x;
+#endif
 #endif
 #endif
 #ifdef HISTOGRAM
         if (run_bin >= 0) hist_add(run_bin, run_c);
+#endif
+#ifdef BRICKED
+      if (go) {
+#ifdef ADJOINT
+        g_carry[2 * pix] = vec4(tau_front, R, 0.0, 0.0);
+#else
+        g_carry[2 * pix] = vec4(tau, tau_err, T, alpha);
+#ifdef COLOR
+        g_carry[2 * pix + 1] = vec4(rgb, 0.0);
+#endif
+#endif
 #endif
 #ifdef COLOR
         g_image[pix] = vec4(rgb, alpha);
@@ -320,6 +405,9 @@ void main() {
         g_sums[pix] = vec2(tau_sum, float(k_last));
 #endif
 #endif
+#ifdef BRICKED
+      }
+#endif
     }
 #if (defined(HISTOGRAM) && defined(SHARED_HIST)) || defined(SHARED_GRAD)
     barrier();
@@ -331,6 +419,11 @@ void main() {
 #endif
 #ifdef SHARED_GRAD
     uint wg = gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x;
+#ifdef BRICKED
+    // the bricks of one pass add into the same copies (u_first: the pass's first cleared them)
+    for (uint b = lid; b < uint(BINS); b += WG_INVOCATIONS) g_grad[wg * uint(BINS) + b] += s_grad[b];
+#else
     for (uint b = lid; b < uint(BINS); b += WG_INVOCATIONS) g_grad[wg * uint(BINS) + b] = s_grad[b];
+#endif
 #endif
 }

@@ -535,7 +535,7 @@ def test_2d_texture_beyond_the_budget_names_it(gl_context):
     # the memory budget, as the shading gradient does
     vol = vdtf.datasets.shells(16)                  # 16 KiB of data, 32 KiB of 2D texture
     cam = vdtf.Camera.orbit(size=(8, 8))
-    with vdtf.Renderer(context=gl_context, memory_budget=48 * 2**10 - 1) as r:
+    with vdtf.Renderer(context=gl_context, memory_budget=48 * 2**10 - 1, on_large="error") as r:
         r.render(vol, vdtf.GaussianMixture([0.5], [0.1], [0.5]), cam, bins=16, slices=8)
         with pytest.raises(ValueError, match=r"2D transfer function needs a value and gradient "
                                              r"texture of 32,768 bytes.*budget of 49,151 "

@@ -138,7 +138,7 @@ def test_over_budget_raises_before_anything_is_uploaded(gl_context):
     need = texture_bytes(vol.shape, vol.data.dtype)
     assert need == 24 ** 3 * 4
     cam = vdtf.Camera.orbit(size=(8, 8))
-    with vdtf.Renderer(memory_budget=50_000) as r:
+    with vdtf.Renderer(memory_budget=50_000, on_large="error") as r:
         with pytest.raises(ValueError) as err:
             r.visibility_histogram(vol, TF, cam, bins=16, slices=8, method="compute")
         msg = str(err.value)
@@ -186,7 +186,7 @@ def test_over_budget_downsamples_and_says_so(gl_context):
 def test_a_1024_cubed_uint16_volume_is_decided_from_shape_and_dtype():
     # no 2 GiB allocation: the plan reads only shape, dtype and the value range
     data = np.broadcast_to(np.zeros((), np.uint16), (1024, 1024, 1024))
-    big = types.SimpleNamespace(data=data, shape=data.shape, value_range=(0.0, 65535.0),
+    big = types.SimpleNamespace(data=data, shape=data.shape, dtype=data.dtype, value_range=(0.0, 65535.0),
                                 data_range=(0.0, 65535.0))
     assert texture_bytes(big.shape, np.uint16) == 2 * 2**30
     with pytest.raises(ValueError, match=r"texture of 2\.00 GiB, over the memory budget of "
@@ -205,7 +205,7 @@ def test_a_1024_cubed_uint16_volume_is_decided_from_shape_and_dtype():
 def test_shading_beyond_the_budget_names_it(gl_context):
     vol = vdtf.datasets.shells(16)                  # 16 KiB of data, 48 KiB of gradient
     cam = vdtf.Camera.orbit(size=(8, 8))
-    with vdtf.Renderer(memory_budget=32 * 2**10) as r:
+    with vdtf.Renderer(memory_budget=32 * 2**10, on_large="error") as r:
         r.render(vol, TF, cam, bins=16, slices=8)
         with pytest.raises(ValueError, match="gradient texture of 49,152 bytes.*budget of "
                                              "32,768 bytes.*shading=False"):

@@ -240,12 +240,22 @@ def test_leak_check_can_fail(renderer):
         b.release()
 
 
-def test_too_large_volume_is_refused(renderer):
-    limit = renderer.max_3d_texture_size
+def test_volume_beyond_the_texture_limit(gl_context):
+    # on_large="error" refuses it naming the limit; the default runs it in bricks, and the VH
+    # is the reference's (a constant volume: every sample in bin 0)
+    with vdtf.Renderer(context=gl_context) as renderer:
+        limit = renderer.max_3d_texture_size
     data = np.broadcast_to(np.zeros(1, np.uint8), (2, 2, limit + 1))
     vol = vdtf.Volume(np.ascontiguousarray(data))
-    with pytest.raises(ValueError, match=str(limit)):
-        renderer.visibility_histogram(vol, TF, vdtf.Camera.orbit(size=(4, 4)), bins=8, slices=2)
+    cam = vdtf.Camera.orbit(size=(4, 4))
+    with vdtf.Renderer(context=gl_context, on_large="error") as r:
+        with pytest.raises(ValueError, match=str(limit)):
+            r.visibility_histogram(vol, TF, cam, bins=8, slices=2)
+    with vdtf.Renderer(context=gl_context) as r:
+        vh = r.visibility_histogram(vol, TF, cam, bins=8, slices=2)
+    want = ref.visibility_histogram(vol, TF, cam, bins=8, slices=2)
+    assert vh.info["bricks"] > 1
+    assert np.abs(vh.values - want.values).sum() <= 1e-6 * want.total
 
 
 def test_bad_method_names(renderer):

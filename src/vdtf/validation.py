@@ -116,7 +116,7 @@ CONTEXT_MIN_SHARE = 0.05
 CONTEXT_FLOOR = 0.02
 #: What a renderer does with a volume over its memory budget or texture limit
 #: (:data:`vdtf.gl.textures.ON_LARGE`).
-ON_LARGE = ("error", "downsample")
+ON_LARGE = ("bricks", "error", "downsample")
 #: Layouts of the GPU renderer's data texture (:data:`vdtf.gl.textures.DATA_LAYOUTS`).
 DATA_LAYOUTS = ("auto", "cell", "voxel", "gather", "pair")
 

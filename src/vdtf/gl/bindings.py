@@ -42,6 +42,7 @@ STORAGE_BINDINGS = MappingProxyType({
     "trans": 1,      # (T, alpha) per pixel (the bare pass; never with "image")
     "sums": 2,       # (sum of e, last k) per pixel (forward -> adjoint)
     "grad": 3,       # per-workgroup float gradient copies
+    "carry": 4,      # per-pixel state carried from brick to brick (bricked passes)
 })
 
 #: Edge of the compute workgroup: LOCAL_SIZE x LOCAL_SIZE invocations (GLSL: ``LOCAL_SIZE``).

@@ -22,9 +22,12 @@ def gl_region_box(region, size):
     return (x0, h - y1, x1, h - y0)
 
 
-def set_common_uniforms(prog, resources, textures, prep, *, min_transmittance=0.0):
+def set_common_uniforms(prog, resources, textures, prep, *, min_transmittance=0.0,
+                        bricked=False):
     """Set the uniforms of ``common.glsl`` on ``prog`` and bind the volume, extinction, region
     mask, gradient and filtered textures to their units (:data:`~vdtf.gl.bindings.TEXTURE_UNITS`).
+    ``bricked``: ``textures`` are one brick's (:mod:`vdtf.gl.bricked`), made with every
+    texture the pass reads.
     """
     plan, volume = prep.plan, prep.volume
     cam = plan.camera
@@ -69,7 +72,8 @@ def set_common_uniforms(prog, resources, textures, prep, *, min_transmittance=0.
     if bins_2d is not None:  # a 2D transfer function: TF2D in common.glsl
         prog["u_bins"].value = int(bins_2d[0])
         prog["u_gbins"].value = int(bins_2d[1])
-        textures.gradient_magnitude_texture(volume).use(TEXTURE_UNITS["gradmag"])
+        gradmag = textures.gradmag if bricked else textures.gradient_magnitude_texture(volume)
+        gradmag.use(TEXTURE_UNITS["gradmag"])
         if "u_vg_offset" in prog:
             prog["u_vg_offset"].value = textures.gradmag_offset
 

@@ -87,7 +87,8 @@ def integral_tables(extinction):
 
 
 def run_compute(resources, textures, prep, defines, *, histogram=False, color=None,
-                weights=None, adjoint=None, bare=False, min_transmittance=0.0, skip=None):
+                weights=None, adjoint=None, bare=False, min_transmittance=0.0, skip=None,
+                brick=None):
     """One dispatch of ``raycast.comp``; a dict of the requested outputs.
 
     Parameters
@@ -113,6 +114,11 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
     skip : ndarray of uint8, shape (nbz, nby, nbx), optional
         Empty-space skipping: the brick flags of :func:`vdtf.gl.bricks.visible_bricks` (0: the
         brick's samples are left out). ``None`` compiles the pass without skipping.
+    brick : dict, optional
+        One brick of a bricked pass (:mod:`vdtf.gl.bricked`): ``offset`` and ``dims`` of its
+        texture (voxels, x y z), the owner keys ``lo`` and ``hi`` it owns, ``first`` (the
+        pass's first brick: clear the sums and start every pixel) and ``last`` (read the
+        outputs back; the other bricks return ``{}``). ``textures`` are then that brick's.
     """
     plan, bins = prep.plan, prep.bins
     w, h = plan.camera.size
@@ -136,6 +142,8 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
             d["SHARED_GRAD"] = 1
     if bare:
         d["BARE"] = 1
+    if brick is not None:
+        d["BRICKED"] = 1
     table = None
     if integration == "preintegrated" and bare and not histogram and color is None \
             and weights is None and adjoint is None:
@@ -162,7 +170,16 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
         # contribution is at most T, so it would round to nothing (the current run's sum
         # may move by one unit, 2^-48 pixel). The bare pass stops at the same samples.
         min_transmittance = max(min_transmittance, 0.5 / scale)
-    set_common_uniforms(prog, resources, textures, prep, min_transmittance=min_transmittance)
+    set_common_uniforms(prog, resources, textures, prep, min_transmittance=min_transmittance,
+                        bricked=brick is not None)
+    first = brick is None or brick["first"]
+    if brick is not None:
+        for name, key in (("u_tex_offset", "offset"), ("u_tex_dims", "dims"), ("u_own_lo", "lo"),
+                          ("u_own_hi", "hi")):
+            prog[name].value = tuple(int(v) for v in brick[key])
+        prog["u_first"].value = int(brick["first"])
+        carry = resources.buffer("carry", 32 * w * h)
+        carry.bind_to_storage_buffer(STORAGE_BINDINGS["carry"])
     if preint:
         prog["u_substeps"].value = int(prep.substeps)
     if skip is not None:
@@ -171,7 +188,8 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
     out = {}
     if histogram:
         hist = resources.buffer("hist", 12 * bins)
-        hist.clear()
+        if first:
+            hist.clear()
         hist.bind_to_storage_buffer(STORAGE_BINDINGS["hist"])
         prog["u_fixed_scale"].value = scale
     if color is not None:
@@ -192,11 +210,16 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
     copies = gx * gy if "SHARED_GRAD" in d else 1
     if adjoint is not None:
         grad = resources.buffer("grad", 4 * bins * copies)
-        grad.clear()
+        if first:
+            grad.clear()
         grad.bind_to_storage_buffer(STORAGE_BINDINGS["grad"])
         resources.table("dtau", adjoint["dtau"]).use(TEXTURE_UNITS["dtau"])
     if not plan.empty:
         prog.run(gx, gy, 1)
+    if brick is not None:
+        resources.ctx.memory_barrier()  # the next brick reads what this one wrote
+        if not brick["last"]:
+            return out
     if histogram:
         words = np.frombuffer(hist.read(size=12 * bins), dtype=np.uint32)
         out["vh"] = fixed_to_float(words) * 2.0 ** -shift if not plan.empty \

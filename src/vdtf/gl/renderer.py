@@ -30,17 +30,29 @@ from ..transfer2d import table_2d as table
 from ..validation import FILTERINGS, INTEGRATIONS, check_choice, check_filtering
 from ..volume import Volume
 from .bricks import QUADRATIC_WIDEN, brick_grid, skipped_fraction, visible_bricks
+from .bricked import BrickedTextures, run_bricks
 from .compute_pass import run_compute
 from .context import (GLUnavailableError, context_platform, create_context,
                       current_egl_context, default_memory_budget, egl_context)
 from .resources import Resources
 from .slice_pass import composite_slices, gather_histogram, read_image, scatter_histogram
-from .textures import VolumeTextures, check_data_layout, check_memory_budget, check_on_large
+from .textures import (VolumeTextures, check_data_layout, check_memory_budget, check_on_large,
+                       gradient_magnitude_bytes, needs_bricks, texture_nbytes)
 
 __all__ = ["Renderer", "HISTOGRAM_METHODS", "RENDER_METHODS", "FILTERINGS"]
 
 HISTOGRAM_METHODS = ("auto", "compute", "scatter", "gather")
 RENDER_METHODS = ("auto", "compute", "slices")
+
+
+def brick_count(tex):
+    """``info["bricks"]``: how many bricks the passes ran over (1: the volume in one texture)."""
+    return tex.bricks if isinstance(tex, BrickedTextures) else 1
+
+
+def held_voxels(tex, volume):
+    """Voxels of the texture ``tex`` holds for ``volume`` (its downsampled proxy's, if any)."""
+    return int(np.prod(tex.sampled(volume).shape))
 
 
 def _current(method):
@@ -79,12 +91,17 @@ class Renderer(BackendBase):
         the driver reports (``GL_NVX_gpu_memory_info``, ``GL_ATI_meminfo``), half the
         available system memory on a software rasterizer (llvmpipe), else 4 GiB
         (:func:`vdtf.gl.context.default_memory_budget`).
-    on_large : {"error", "downsample"}
-        A volume over the budget or the driver's 3-D texture limit, decided from its shape and
-        dtype before anything is uploaded: ``"error"`` (default) raises a ``ValueError`` naming
+    on_large : {"bricks", "error", "downsample"}
+        A volume whose textures exceed the budget or the driver's 3-D texture limit (decided
+        from its shape and dtype before anything is uploaded, the gradient textures of shading
+        and 2D transfer functions counted), or that the driver refuses to hold:
+        ``"bricks"`` (default) runs every pass brick by brick in visibility order
+        (:mod:`vdtf.gl.bricked`), with the same results as in one texture to float32 rounding,
+        and ``info["bricks"]`` gives how many ran; ``"error"`` raises a ``ValueError`` naming
         the size, the budget and these keywords; ``"downsample"`` uploads every ``f``-th voxel
         (the smallest ``f`` that fits) with a :class:`vdtf.gl.textures.DownsampledWarning`,
-        and ``vh.info["downsampled"]`` gives the dims that were drawn.
+        and ``vh.info["downsampled"]`` gives the dims that were drawn. Before bricks, a
+        refused pair or cell layout falls back to the ``"gather"`` layout (one value a texel).
     data_layout : {"auto", "cell", "voxel", "gather", "pair"}
         How the data texture holds the values: ``"cell"`` a cell's corners a texel, so the
         shader's trilinear interpolation takes one fetch instead of eight for uint8 data up to
@@ -126,7 +143,7 @@ class Renderer(BackendBase):
     ...     vh = r.visibility_histogram(vol, tf, cam, bins=16, slices=32)
     """
 
-    def __init__(self, size=None, *, context=None, memory_budget=None, on_large="error",
+    def __init__(self, size=None, *, context=None, memory_budget=None, on_large="bricks",
                  data_layout="auto"):
         from ..camera import Camera
 
@@ -287,30 +304,104 @@ class Renderer(BackendBase):
         return self._textures
 
     # ------------------------------------------------------------------ common setup
-    def _upload_volume(self, volume):
-        """The :class:`~vdtf.gl.textures.VolumeTextures` of ``volume``, uploaded unless they
-        are already held."""
-        if self._textures is not None and self._textures.holds(volume):
-            return self._textures
-        if self._textures is not None:
-            self._textures.release()
-            self._textures = None
+    def _budget(self):
+        """The memory budget in bytes (``None``: none) and where it comes from."""
         budget, source = self.memory_budget, "Renderer(memory_budget=...)"
         if getattr(self, "_calibrating", False):  # auto_method's own small scene
-            budget = None
-        elif budget is None:
+            return None, None
+        if budget is None:
             budget, source = default_memory_budget(self.ctx)
-        self._textures = VolumeTextures(self.ctx, volume, self.max_3d_texture_size,
-                                        budget=budget, on_large=self.on_large,
-                                        budget_source=source, layout=self.data_layout,
-                                        max_layers=self.max_array_layers)
+        return budget, source
+
+    def _upload_volume(self, volume, extra=0):
+        """The textures of ``volume``, uploaded unless they are already held: a
+        :class:`~vdtf.gl.textures.VolumeTextures` where the data texture and ``extra`` bytes a
+        voxel (the gradient copies the call makes) fit the budget, else (``on_large="bricks"``)
+        a :class:`~vdtf.gl.bricked.BrickedTextures`."""
+        held = self._textures
+        budget, source = self._budget()
+        if held is not None and held.holds(volume):
+            if isinstance(held, BrickedTextures):
+                if extra <= held.extra:
+                    return held
+            elif budget is None or extra == 0 or self.on_large != "bricks" \
+                    or held.nbytes + extra * held_voxels(held, volume) <= budget:
+                return held
+        if held is not None:
+            held.release()
+            self._textures = None
+        bricks = None
+        if self.on_large == "bricks" and budget is not None:
+            bricks = needs_bricks(volume, budget, extra, self.max_3d_texture_size)
+        elif self.on_large == "bricks" and max(volume.shape) > self.max_3d_texture_size:
+            bricks = (f"{volume.dims} voxels exceed the driver's 3-D texture limit of "
+                      f"{self.max_3d_texture_size} per axis")
+        if bricks is None:
+            try:
+                self._textures = VolumeTextures(
+                    self.ctx, volume, self.max_3d_texture_size, budget=budget,
+                    on_large="error" if self.on_large == "bricks" else self.on_large,
+                    budget_source=source, layout=self.data_layout,
+                    max_layers=self.max_array_layers)
+            except MemoryError as exc:  # the driver refused even the one-value layout
+                if self.on_large != "bricks":
+                    raise
+                bricks = f"the driver refused the texture ({exc})"
+                budget = min(budget or volume.nbytes, volume.nbytes) // 2
+        if bricks is not None:
+            self._textures = BrickedTextures(
+                self.ctx, volume, budget=budget if budget is not None else 2 * volume.nbytes,
+                budget_source=source, layout=self.data_layout,
+                max_size=self.max_3d_texture_size, max_layers=self.max_array_layers,
+                extra=extra, reason=bricks)
         self.stats["uploads"] += 1
         return self._textures
 
-    def _prepare(self, volume, tf, camera, s, region=True):
+    def _compute(self, tex, prep, defines, **kw):
+        """One compute pass (:func:`~vdtf.gl.compute_pass.run_compute`), brick by brick where
+        the volume went up in bricks."""
+        if isinstance(tex, BrickedTextures):
+            return run_bricks(self._res, tex, prep, defines, **kw)
+        return run_compute(self._res, tex, prep, defines, **kw)
+
+    def memory_report(self):
+        """What this renderer holds on the GPU, one row per texture or buffer.
+
+        Returns
+        -------
+        list of dict
+            ``{"what": str, "bytes": int}``: the volume's textures (each resident brick's when
+            it went up in bricks), then the pass buffers and tables.
+        """
+        rows = []
+        tex = self._textures
+        if isinstance(tex, BrickedTextures):
+            rows += tex.memory_report()
+        elif tex is not None:
+            for name in ("data", "gradient", "filtered", "gradmag"):
+                obj = getattr(tex, name, None)
+                if obj is not None:
+                    rows.append({"what": f"volume {name}", "bytes": texture_nbytes(obj)})
+        rows += self._res.memory_report()
+        return rows
+
+    def _bricked_method(self, tex, method, requested, name):
+        """The pass a bricked volume runs for ``method``: the compute pass. ``"auto"`` takes
+        it; the slice passes (the paper's scatter and gather, the slice renderer) need the
+        volume in one texture and refuse with a clear error."""
+        if not isinstance(tex, BrickedTextures) or method == "compute":
+            return method
+        if requested == "auto":
+            return "compute"
+        raise ValueError(f"{name}={requested!r} needs the volume in one texture, and this one "
+                         f"goes up in {tex.bricks} bricks ({tex.reason}); use {name}='compute' "
+                         f"or 'auto', or raise Renderer(memory_budget=<bytes>)")
+
+    def _prepare(self, volume, tf, camera, s, region=True, extra=0):
         """Validate a call of fixed plan ``s`` (:func:`vdtf.sampling.prepare`), upload the
         volume; the preparation, the volume's textures and the sampling defines of
-        ``common.glsl``. ``region=False``: an image pass (every pixel)."""
+        ``common.glsl``. ``region=False``: an image pass (every pixel). ``extra``: bytes a
+        voxel of the gradient copies the call needs beside the data texture."""
         self._check_alive()
         if not isinstance(volume, Volume):
             raise TypeError(f"volume must be a vdtf.Volume, got {type(volume).__name__}")
@@ -321,7 +412,7 @@ class Renderer(BackendBase):
                              f"texture width limit), got {bins}")
         s = s.replace(bins=bins, region=s.region if region else None)
         prep = prepare(volume, tf, camera, sampling=s)
-        tex = self._upload_volume(volume)
+        tex = self._upload_volume(volume, extra)
         if tex.proxy is not None:  # a downsampled upload: the passes sample its grid
             # same camera and opacity unit as the volume's own
             prep = prepare(tex.proxy, tf, prep.plan.camera,
@@ -339,6 +430,8 @@ class Renderer(BackendBase):
         threshold = check_skip_threshold(skip_threshold)
         if threshold == 0.0:
             return None
+        if isinstance(tex, BrickedTextures) and getattr(prep.volume, "is_lazy", False):
+            return None  # the min/max grid would read the whole volume at once
         cache = getattr(self, "_brick_cache", None)
         if cache is None or cache[0] is not tex or cache[1] != tex.key:
             cache = (tex, tex.key, brick_grid(prep.volume))
@@ -411,12 +504,13 @@ class Renderer(BackendBase):
         if method == "auto":
             method = "compute" if is_preintegrated(s.integration) else self.auto_method()
         prep, tex, defines = self._prepare(volume, tf, camera, s)
+        method = self._bricked_method(tex, method, s.histogram_method, "histogram_method")
         skip = self._skip_flags(prep, tex, s.skip_threshold)
         if method != "compute":
             skip = None  # the slice passes never skip
         t0 = time.perf_counter()
         if method == "compute":
-            vh = run_compute(self._res, tex, prep, defines, histogram=True, skip=skip)["vh"]
+            vh = self._compute(tex, prep, defines, histogram=True, skip=skip)["vh"]
         elif method == "scatter":
             vh = scatter_histogram(self._res, tex, prep, defines, self.max_texture_size)
         else:
@@ -425,6 +519,7 @@ class Renderer(BackendBase):
                            seconds=time.perf_counter() - t0,
                            skipped=0.0 if skip is None else skipped_fraction(skip),
                            downsampled=tex.downsampled)
+        info["bricks"] = brick_count(tex)
         return VisibilityHistogram(vh, volume.value_range, method=method, tf=tf, volume=volume,
                                    info=info)
 
@@ -454,14 +549,18 @@ class Renderer(BackendBase):
         shading = check_flag(shading, "shading")
         if s.is_2d(tf):
             check_choice(method, "method (of a 2D render)", ("auto", "compute"))
-            prep, tex, defines = self._prepare_2d(volume, tf, camera, s, region=False)
+            prep, tex, defines = self._prepare_2d(volume, tf, camera, s, region=False,
+                                                  extra=12 * shading)
             nv, ng = prep.bins_2d
             colours = np.repeat(colormap_table(colormap, nv)[:, None, :], ng,
                                 axis=1).reshape(nv * ng, 3)
         else:
             check_choice(method, "method", RENDER_METHODS)
-            prep, tex, defines = self._prepare(volume, tf, camera, s, region=False)
+            prep, tex, defines = self._prepare(volume, tf, camera, s, region=False,
+                                               extra=12 * shading)
             colours = colormap_table(colormap, prep.bins)
+            method = self._bricked_method(tex, "compute" if method == "auto" else method,
+                                          method, "method")
         w, h = prep.size
         if filtering == "texture" and s.interpolation == "linear" and prep.bins_2d is None:
             if tex.filtered_texture(volume) is not None:
@@ -472,8 +571,8 @@ class Renderer(BackendBase):
             tex.gradient_texture(volume)
         skip = self._skip_flags(prep, tex, s.skip_threshold) if prep.bins_2d is None else None
         if method in ("auto", "compute"):
-            img = run_compute(self._res, tex, prep, defines, color=colours,
-                              min_transmittance=stop, skip=skip)["image"]
+            img = self._compute(tex, prep, defines, color=colours, min_transmittance=stop,
+                                skip=skip)["image"]
         else:
             _, acc = composite_slices(self._res, tex, prep, defines, color=colours,
                                       min_transmittance=stop)
@@ -493,8 +592,7 @@ class Renderer(BackendBase):
         else:
             prep, tex, defines = self._prepare(volume, tf, camera, s, region=False)
         skip = self._skip_flags(prep, tex, s.skip_threshold) if prep.bins_2d is None else None
-        return run_compute(self._res, tex, prep, defines, bare=True,
-                           skip=skip)["transmittance"]
+        return self._compute(tex, prep, defines, bare=True, skip=skip)["transmittance"]
 
     @_current
     def _gradient(self, volume, tf, camera, importance, s, normalized):
@@ -522,9 +620,10 @@ class Renderer(BackendBase):
         normalized = check_flag(normalized, "normalized")
         shape = prep.bins_2d or (prep.bins,)
         t0 = time.perf_counter()
-        vh = run_compute(self._res, tex, prep, defines, histogram=True, weights=imp)["vh"]
+        vh = self._compute(tex, prep, defines, histogram=True, weights=imp)["vh"]
         info = info_record(prep, method="compute", renderer=self.description,
                            seconds=time.perf_counter() - t0, downsampled=tex.downsampled)
+        info["bricks"] = brick_count(tex)
         if two_d:
             info["bins"] = prep.bins_2d
             hist = VisibilityHistogram2D(vh.reshape(shape), volume.value_range,
@@ -537,11 +636,11 @@ class Renderer(BackendBase):
         if normalized and not aw.visible:  # nothing (measurably) visible
             return VisibilityGradient(hist, 0.0, np.zeros(shape), True, {"visible": False})
         adj = {"w": aw.weights, "dtau": dtau_dopacity(prep.opacity)}
-        grad = run_compute(self._res, tex, prep, defines, adjoint=adj)["grad"]
+        grad = self._compute(tex, prep, defines, adjoint=adj)["grad"]
         return VisibilityGradient(hist, aw.value, grad.reshape(shape), normalized,
                                   {"visible": aw.visible, "importance_mean": aw.value})
 
-    def _prepare_2d(self, volume, tf, camera, s, region=True):
+    def _prepare_2d(self, volume, tf, camera, s, region=True, extra=0):
         """:meth:`_prepare` over the flat 2D bins ``b·Ng + c`` (TVCG 2011), with the
         gradient-magnitude texture and the shaders' TF2D blocks."""
         from dataclasses import replace
@@ -562,7 +661,8 @@ class Renderer(BackendBase):
                              f"{self.max_texture_size}")
         flat = table(tf, (nv, ng), "tf", unit_interval=True).ravel()
         prep, tex, defines = self._prepare(volume, flat, camera, s.replace(bins=nv * ng),
-                                           region=region)
+                                           region=region,
+                                           extra=extra + gradient_magnitude_bytes(volume))
         if prep.volume is not volume:  # a downsampled upload: its gradient, on the volume's axis
             prep.volume.gradient_range = volume.gradient_range
         tex.gradient_magnitude_texture(prep.volume)
@@ -582,10 +682,10 @@ class Renderer(BackendBase):
         if method == "auto":
             method = "scatter" if self.auto_method() == "scatter" else "compute"
         prep, tex, defines = self._prepare_2d(volume, tf, camera, s)
+        method = self._bricked_method(tex, method, s.histogram_method, "histogram_method")
         t0 = time.perf_counter()
         if method == "compute":
-            vh = run_compute(self._res, tex, prep, defines, histogram=True)["vh"].reshape(
-                prep.bins_2d)
+            vh = self._compute(tex, prep, defines, histogram=True)["vh"].reshape(prep.bins_2d)
         else:
             from .scatter2d import scatter_histogram_2d
 
@@ -593,5 +693,6 @@ class Renderer(BackendBase):
         info = info_record(prep, method=method, renderer=self.description,
                            seconds=time.perf_counter() - t0)
         info["bins"] = prep.bins_2d
+        info["bricks"] = brick_count(tex)
         return VisibilityHistogram2D(vh, volume.value_range, volume.gradient_range, method=method,
                                      tf=tf, volume=volume, info=info)

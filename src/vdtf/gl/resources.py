@@ -182,6 +182,19 @@ class Resources:
             self.vaos[id(prog)] = vao
         return self.poly_vbo, vao
 
+    def memory_report(self):
+        """One row ``{"what", "bytes"}`` per buffer, table and render target held."""
+        rows = []
+        for name, buf in self.buffers.items():
+            rows.append({"what": f"buffer {name}", "bytes": int(buf.size)})
+        for name, tex in self.tables.items():
+            rows.append({"what": f"table {name}", "bytes": _nbytes(tex)})
+        for key, t in self.targets.items():
+            for obj in (t if isinstance(t, tuple) else (t,)):
+                if obj is not None and hasattr(obj, "width") and hasattr(obj, "components"):
+                    rows.append({"what": f"target {key}", "bytes": _nbytes(obj)})
+        return rows
+
     # ------------------------------------------------------------------ lifetime
     def objects(self):
         """Every GL object held, vertex arrays before what they use."""
@@ -216,3 +229,9 @@ class Resources:
         self.targets.clear()
         self.vaos.clear()
         self.poly_vbo = None
+
+
+def _nbytes(tex):
+    """Bytes of a 2-D texture (4 bytes a component unless its dtype says less)."""
+    per = {"f1": 1, "u1": 1, "i1": 1, "f2": 2, "u2": 2, "i2": 2}.get(getattr(tex, "dtype", ""), 4)
+    return int(tex.width * tex.height * tex.components * per)

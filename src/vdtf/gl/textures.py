@@ -31,7 +31,8 @@ __all__ = ["VolumeTextures", "TEX_FORMAT", "FILTER_FORMAT", "rebase_on_upload",
            "texture_bytes", "downsample", "check_memory_budget", "check_on_large",
            "DATA_LAYOUTS", "check_data_layout", "cell_corners", "cell_corners_8", "cell_factor",
            "CELL_AUTO_MAX_BYTES", "CELL8_MAX_BYTES", "CELL_LAYOUTS", "takes_cells",
-           "texel_layout", "PAIR_FORMATS", "takes_pairs", "z_pairs"]
+           "texel_layout", "PAIR_FORMATS", "takes_pairs", "z_pairs", "format_bytes",
+           "gradient_magnitude_bytes", "needs_bricks", "texture_nbytes"]
 
 #: What a renderer does with a volume over its memory budget or texture limit.
 ON_LARGE = validation.ON_LARGE
@@ -109,7 +110,7 @@ def rebase_on_upload(volume):
     format (float64, 64-bit integers), float32 data whose range is wider than 2^100 or narrower
     than 2^-100, and 32-bit integers beyond 2^24 (where float32 stops holding every integer).
     """
-    dt = volume.data.dtype
+    dt = np.dtype(volume.dtype)
     if dt not in TEX_FORMAT:
         return True
     lo, hi = volume.value_range
@@ -149,16 +150,27 @@ def volume_key(volume):
     """What identifies an upload: the object, its data buffer, shape and dtype (and the value
     range where the upload is rebased on it)."""
     rebase = rebase_on_upload(volume)
+    if getattr(volume, "is_lazy", False):  # read from its store: nothing in memory to point at
+        return (id(volume), None, tuple(volume.shape), np.dtype(volume.dtype).str,
+                volume.value_range if rebase else None)
     return (id(volume), volume.data.__array_interface__["data"][0], volume.data.shape,
             volume.data.dtype.str, volume.value_range if rebase else None)
 
 
-def _mib(nbytes):
-    """``nbytes`` for a message: bytes below 1 MiB, else MiB or GiB."""
+def format_bytes(nbytes):
+    """``nbytes`` for a message: bytes below 1 MiB, else MiB or GiB.
+
+    Examples
+    --------
+    >>> format_bytes(1000), format_bytes(3 * 2**20), format_bytes(2**31)
+    ('1,000 bytes', '3.0 MiB', '2.00 GiB')
+    """
     if nbytes < 2**20:
         return f"{int(nbytes):,} bytes"
     return f"{nbytes / 2**20:,.1f} MiB" if nbytes < 2**30 else f"{nbytes / 2**30:,.2f} GiB"
 
+
+_mib = format_bytes
 
 #: uint8 data packs all eight corners of a cell in a texel up to this many bytes of texture, and
 #: a face's four beyond: one fetch a sample is faster while the texture is small enough for the
@@ -405,7 +417,7 @@ def plan_upload(volume, *, max_size, budget=None, on_large="error", budget_sourc
     on_large = check_on_large(on_large)
     shape = tuple(int(n) for n in volume.shape)
     rebased = rebase_on_upload(volume)
-    need = texture_bytes(shape, volume.data.dtype, rebased=rebased)
+    need = texture_bytes(shape, volume.dtype, rebased=rebased)
     over_budget = budget is not None and need > budget
     over_limit = max(shape) > max_size
     if not over_budget and not over_limit:
@@ -416,7 +428,7 @@ def plan_upload(volume, *, max_size, budget=None, on_large="error", budget_sourc
                 f"{max_size} per axis")
     else:
         src = f" ({budget_source})" if budget_source else ""
-        what = (f"{nx}x{ny}x{nz} {volume.data.dtype} voxels need a texture of {_mib(need)}, "
+        what = (f"{nx}x{ny}x{nz} {volume.dtype} voxels need a texture of {_mib(need)}, "
                 f"over the memory budget of {_mib(budget)}{src}")
     if on_large == "error":
         raise ValueError(f"volume of {what}. Pass Renderer(on_large='downsample') to upload "
@@ -426,11 +438,51 @@ def plan_upload(volume, *, max_size, budget=None, on_large="error", budget_sourc
         sub = tuple(-(-n // f) for n in shape)
         if min(sub) < 2:
             break
-        nbytes = texture_bytes(sub, volume.data.dtype, rebased=rebased)
+        nbytes = texture_bytes(sub, volume.dtype, rebased=rebased)
         if max(sub) <= max_size and (budget is None or nbytes <= budget):
             return UploadPlan(f, sub, nbytes, budget, reason=what)
     raise ValueError(f"volume of {what}, and even the coarsest downsampling (2 voxels on the "
                      f"shortest axis) does not fit; raise Renderer(memory_budget=<bytes>)")
+
+
+def gradient_magnitude_bytes(volume):
+    """Bytes a voxel of the value-and-gradient texture of 2D transfer functions takes
+    (:meth:`VolumeTextures.gradient_magnitude_texture`): 4 for 8- and 16-bit integer data
+    (packed), else 8."""
+    return 4 if np.dtype(volume.dtype) in _PACKED_2D and not rebase_on_upload(volume) else 8
+
+
+def needs_bricks(volume, budget, extra, max_size):
+    """Why ``volume`` must go up in bricks under ``budget`` with ``extra`` bytes a voxel of
+    gradient copies beside its data texture, or ``None`` when it fits in one texture.
+
+    Examples
+    --------
+    >>> from vdtf import Volume
+    >>> vol = Volume(np.zeros((64, 64, 64), np.uint8))
+    >>> needs_bricks(vol, 2**20, 0, 2048) is None, needs_bricks(vol, 2**17, 0, 2048) is None
+    (True, False)
+    >>> needs_bricks(vol, 2**20, 12, 2048)
+    '64x64x64 uint8 voxels with 12 bytes a voxel of gradient copies need 3.2 MiB, over the memory budget of 1.0 MiB'
+    """
+    shape = tuple(int(n) for n in volume.shape)
+    nz, ny, nx = shape
+    if max(shape) > max_size:
+        return (f"{nx}x{ny}x{nz} voxels exceed this driver's 3-D texture limit of {max_size} "
+                f"per axis")
+    data = texture_bytes(shape, volume.dtype, rebased=rebase_on_upload(volume))
+    need = data + int(extra) * nx * ny * nz
+    if need <= budget:
+        return None
+    with_extra = f" with {int(extra)} bytes a voxel of gradient copies" if extra else ""
+    return (f"{nx}x{ny}x{nz} {volume.dtype} voxels{with_extra} need {_mib(need)}, over the "
+            f"memory budget of {_mib(budget)}")
+
+
+def texture_nbytes(tex):
+    """Bytes of one moderngl texture (3-D or 2-D array)."""
+    return int(tex.width * tex.height * getattr(tex, "depth", getattr(tex, "layers", 1))
+               * tex.components * _TEXEL_BYTES.get(tex.dtype, 4))
 
 
 def downsample(volume, factor):
@@ -590,19 +642,16 @@ class VolumeTextures:
             fmt = TEX_FORMAT[np.dtype(np.float32)]
         data = np.ascontiguousarray(data)
         texels = texel_layout(self.layout, data.dtype, data.shape, self.budget, self.max_layers)
-        what = f"{nx}x{ny}x{nz} {data.dtype} volume"
-        if texels == "cell8":
-            tex = self._texture((nx, ny, nz), 2, cell_corners_8(data), "u4",
-                                f"{what} (cell layout)")
-        elif texels == "cell4":
-            tex = self._texture((nx, ny, nz), 4, cell_corners(data), fmt[0],
-                                f"{what} (cell layout)")
-        elif texels == "pair":
-            tex = self._texture((nx, ny, nz), 1, z_pairs(data), PAIR_FORMATS[data.dtype][1],
-                                f"{what} (pair layout)", array=True)
-        else:
-            tex = self._texture((nx, ny, nz), 1, data, fmt[0], what,
-                                array=texels == "gather")
+        try:
+            tex = self._layout_texture(texels, data, fmt)
+        except MemoryError:
+            if texels in ("gather", "voxel"):
+                raise
+            # the driver refused the wider layout: one value a texel (on_large="bricks" then
+            # goes up in bricks where even that is refused)
+            texels = "voxel" if self.max_layers is not None and nz > self.max_layers \
+                else "gather"
+            tex = self._layout_texture(texels, data, fmt)
         self.texels = texels
         tex.filter = (_NEAREST, _NEAREST)
         tex.repeat_x = tex.repeat_y = False
@@ -617,6 +666,24 @@ class VolumeTextures:
         self.filtered = None
         self.filter_scale = (1.0, 0.0)
         self._filter_tried = False
+
+    def _layout_texture(self, texels, data, fmt):
+        """The data texture of ``data`` in the texel layout ``texels``."""
+        nz, ny, nx = data.shape
+        what = f"{nx}x{ny}x{nz} {data.dtype} volume"
+        if texels == "cell8":
+            tex = self._texture((nx, ny, nz), 2, cell_corners_8(data), "u4",
+                                f"{what} (cell layout)")
+        elif texels == "cell4":
+            tex = self._texture((nx, ny, nz), 4, cell_corners(data), fmt[0],
+                                f"{what} (cell layout)")
+        elif texels == "pair":
+            tex = self._texture((nx, ny, nz), 1, z_pairs(data), PAIR_FORMATS[data.dtype][1],
+                                f"{what} (pair layout)", array=True)
+        else:
+            tex = self._texture((nx, ny, nz), 1, data, fmt[0], what,
+                                array=texels == "gather")
+        return tex
 
     def _texture(self, size, components, data, dtype, what, array=False):
         """A 3-D texture of ``data`` (passed by buffer, no copy), or with ``array`` a 2-D array
