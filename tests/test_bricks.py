@@ -201,10 +201,10 @@ def test_a_refused_layout_falls_back(gl_context, monkeypatch):
         want = r.visibility_histogram(vol, TF, cam, bins=16, slices=16)
     real = gltex.VolumeTextures._texture
 
-    def refuse_pairs(self, size, components, data, dtype, what, array=False):
+    def refuse_pairs(self, size, components, data, dtype, what, array=False, **kw):
         if "pair" in what:
             raise MemoryError("refused")
-        return real(self, size, components, data, dtype, what, array)
+        return real(self, size, components, data, dtype, what, array, **kw)
 
     monkeypatch.setattr(gltex.VolumeTextures, "_texture", refuse_pairs)
     with vdtf.Renderer(context=gl_context, data_layout="pair") as r:
@@ -212,10 +212,10 @@ def test_a_refused_layout_falls_back(gl_context, monkeypatch):
         assert r.textures.texels == "gather" and got.info["bricks"] == 1
     assert _rel(got.values, want.values) <= 1e-6
 
-    def refuse_large(self, size, components, data, dtype, what, array=False):
+    def refuse_large(self, size, components, data, dtype, what, array=False, **kw):
         if int(np.prod(size)) >= int(np.prod(vol.dims)):
             raise MemoryError("refused")
-        return real(self, size, components, data, dtype, what, array)
+        return real(self, size, components, data, dtype, what, array, **kw)
 
     monkeypatch.setattr(gltex.VolumeTextures, "_texture", refuse_large)
     with vdtf.Renderer(context=gl_context) as r:

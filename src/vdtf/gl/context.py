@@ -29,7 +29,8 @@ import weakref
 
 __all__ = ["create_context", "GLUnavailableError", "REQUIRED_VERSION", "current_egl_context",
            "BACKENDS", "EGLContext", "egl_context", "context_platform", "memory_info",
-           "default_memory_budget", "DEFAULT_MEMORY_BUDGET", "SOFTWARE_BUDGET_FRACTION"]
+           "default_memory_budget", "DEFAULT_MEMORY_BUDGET", "SOFTWARE_BUDGET_FRACTION",
+           "max_texture_bytes", "SOFTWARE_MAX_TEXTURE_BYTES"]
 
 #: Compute shaders and SSBOs need OpenGL 4.3 core.
 REQUIRED_VERSION = 430
@@ -43,6 +44,17 @@ DEFAULT_MEMORY_BUDGET = 4 * 2**30
 #: The share of the system's available memory a software rasterizer's budget is (its textures
 #: live in system memory, beside the host copy of the volume).
 SOFTWARE_BUDGET_FRACTION = 0.5
+
+
+#: The largest texture Mesa's llvmpipe allocates (``LP_MAX_TEXTURE_SIZE``, 1 GiB on 64-bit
+#: hosts): a larger one fails with GL_OUT_OF_MEMORY whatever the memory free.
+SOFTWARE_MAX_TEXTURE_BYTES = 2**30
+
+
+def max_texture_bytes(ctx):
+    """The bytes of the largest single texture the driver of ``ctx`` holds, where it is known
+    (:data:`SOFTWARE_MAX_TEXTURE_BYTES` on a software rasterizer), else ``None``."""
+    return SOFTWARE_MAX_TEXTURE_BYTES if _software(ctx) else None
 
 
 class GLUnavailableError(RuntimeError):

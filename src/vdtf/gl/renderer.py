@@ -33,7 +33,8 @@ from .bricks import QUADRATIC_WIDEN, brick_grid, skipped_fraction, visible_brick
 from .bricked import BrickedTextures, run_bricks
 from .compute_pass import run_compute
 from .context import (GLUnavailableError, context_platform, create_context,
-                      current_egl_context, default_memory_budget, egl_context)
+                      current_egl_context, default_memory_budget, egl_context,
+                      max_texture_bytes)
 from .resources import Resources
 from .slice_pass import composite_slices, gather_histogram, read_image, scatter_histogram
 from .textures import (VolumeTextures, check_data_layout, check_memory_budget, check_on_large,
@@ -331,18 +332,17 @@ class Renderer(BackendBase):
             held.release()
             self._textures = None
         bricks = None
-        if self.on_large == "bricks" and budget is not None:
-            bricks = needs_bricks(volume, budget, extra, self.max_3d_texture_size)
-        elif self.on_large == "bricks" and max(volume.shape) > self.max_3d_texture_size:
-            bricks = (f"{volume.dims} voxels exceed the driver's 3-D texture limit of "
-                      f"{self.max_3d_texture_size} per axis")
+        max_bytes = max_texture_bytes(self.ctx)
+        if self.on_large == "bricks":
+            bricks = needs_bricks(volume, float("inf") if budget is None else budget, extra,
+                                  self.max_3d_texture_size, max_bytes)
         if bricks is None:
             try:
                 self._textures = VolumeTextures(
                     self.ctx, volume, self.max_3d_texture_size, budget=budget,
                     on_large="error" if self.on_large == "bricks" else self.on_large,
                     budget_source=source, layout=self.data_layout,
-                    max_layers=self.max_array_layers)
+                    max_layers=self.max_array_layers, max_bytes=max_bytes)
             except MemoryError as exc:  # the driver refused even the one-value layout
                 if self.on_large != "bricks":
                     raise

@@ -70,6 +70,9 @@ PAIR_FORMATS = {
 #: average: docs/benchmarks.md).
 CELL_AUTO_MAX_BYTES = 32 * 2**20
 
+#: Bytes of data a slab of the upload takes (:meth:`VolumeTextures._layout_texture`).
+UPLOAD_SLAB_BYTES = 32 * 2**20
+
 #: Uploads at least this large check the driver's error flag for GL_OUT_OF_MEMORY.
 _CHECKED_UPLOAD_BYTES = 256 * 2**20
 
@@ -126,24 +129,46 @@ def rebased_float32(volume):
     voxels first set to ``hi``/``lo`` (design §2), NaN kept; and the range ``(0, (hi − lo)·2^k)``
     the shaders use for it. Scaling by a power of two is exact, so integer values on a bin edge
     stay on it."""
+    scale, rng = rebase_scale(volume)
+    nz = volume.shape[0]
+    out = np.empty(volume.shape, np.float32)
+    step = max(1, (1 << 21) // max(1, volume.shape[1] * volume.shape[2]))
+    for z0 in range(0, nz, step):
+        out[z0:z0 + step] = rebased_slab(volume, z0, min(z0 + step, nz), scale)
+    return out, rng
+
+
+def rebase_scale(volume):
+    """The power of two ``2^k`` of :func:`rebased_float32` and the range ``(0, (hi − lo)·2^k)``."""
     lo, hi = volume.value_range
     span = hi - lo
     if not math.isfinite(span):
         raise ValueError(f"value_range {volume.value_range} is wider than a float64 can hold")
     scale = 2.0 ** -math.floor(math.log2(span))
-    data = volume.data
-    out = np.empty(data.shape, np.float32)
-    step = max(1, (1 << 21) // max(1, data.shape[1] * data.shape[2]))
+    return scale, (0.0, span * scale)
+
+
+def source_slab(volume, z0, z1):
+    """The voxels ``z0 .. z1 − 1`` of ``volume`` as an array, read from its store for a lazy
+    volume (``Volume.read_block``) and a view of ``Volume.data`` otherwise."""
+    if getattr(volume, "is_lazy", False):
+        ny, nx = volume.shape[1:]
+        return np.asarray(volume.read_block((slice(z0, z1), slice(0, ny), slice(0, nx))))
+    return volume.data[z0:z1]
+
+
+def rebased_slab(volume, z0, z1, scale):
+    """The slices ``z0 .. z1 − 1`` of :func:`rebased_float32` (``scale`` from
+    :func:`rebase_scale`)."""
+    lo, hi = volume.value_range
     with np.errstate(over="ignore", invalid="ignore"):
-        for z0 in range(0, data.shape[0], step):
-            v = data[z0:z0 + step].astype(np.float64)
-            if volume.has_nonfinite:
-                v[np.isposinf(v)] = hi
-                v[np.isneginf(v)] = lo
-            v = (v - lo) * scale
-            np.clip(v, -2.0 ** 100, 2.0 ** 100, out=v)
-            out[z0:z0 + step] = v
-    return out, (0.0, span * scale)
+        v = source_slab(volume, z0, z1).astype(np.float64)
+        if volume.has_nonfinite:
+            v[np.isposinf(v)] = hi
+            v[np.isneginf(v)] = lo
+        v = (v - lo) * scale
+        np.clip(v, -2.0 ** 100, 2.0 ** 100, out=v)
+    return v.astype(np.float32)
 
 
 def volume_key(volume):
@@ -210,7 +235,7 @@ def takes_cells(layout, dtype, nbytes, budget=None):
     return need <= CELL_AUTO_MAX_BYTES and (budget is None or 4 * need <= budget)
 
 
-def texel_layout(layout, dtype, shape, budget=None, max_layers=None):
+def texel_layout(layout, dtype, shape, budget=None, max_layers=None, max_bytes=None):
     """The texel layout a data texture of ``shape`` ``(nz, ny, nx)`` and ``dtype`` goes up in
     (a key of :data:`CELL_LAYOUTS`) for ``data_layout=layout``.
 
@@ -218,7 +243,8 @@ def texel_layout(layout, dtype, shape, budget=None, max_layers=None):
     where :func:`takes_cells` says so, else ``"pair"`` where :func:`takes_pairs` says so, else
     ``"gather"``; ``"pair"`` for data without a pair format gives ``"gather"``. ``"gather"`` and
     ``"pair"`` need a layer a z slice: with more slices than ``max_layers`` (the driver's
-    ``GL_MAX_ARRAY_TEXTURE_LAYERS``) they fall back to ``"voxel"``.
+    ``GL_MAX_ARRAY_TEXTURE_LAYERS``) they fall back to ``"voxel"``. ``"auto"`` takes no layout
+    wider than ``max_bytes`` (the driver's largest texture) where the voxels fit it.
 
     Examples
     --------
@@ -234,6 +260,10 @@ def texel_layout(layout, dtype, shape, budget=None, max_layers=None):
     """
     layout = check_data_layout(layout)
     nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    if layout == "auto" and max_bytes is not None and budget is not None:
+        budget = min(budget, 2 * int(max_bytes))  # pairs (twice the data) within max_bytes
+    elif layout == "auto" and max_bytes is not None:
+        budget = 2 * int(max_bytes)
     if takes_cells(layout, dtype, nbytes, budget):
         return "cell8" if cell_factor(dtype, nbytes) == 8 else "cell4"
     if layout == "voxel" or (max_layers is not None and int(shape[0]) > int(max_layers)):
@@ -452,7 +482,7 @@ def gradient_magnitude_bytes(volume):
     return 4 if np.dtype(volume.dtype) in _PACKED_2D and not rebase_on_upload(volume) else 8
 
 
-def needs_bricks(volume, budget, extra, max_size):
+def needs_bricks(volume, budget, extra, max_size, max_bytes=None):
     """Why ``volume`` must go up in bricks under ``budget`` with ``extra`` bytes a voxel of
     gradient copies beside its data texture, or ``None`` when it fits in one texture.
 
@@ -471,6 +501,9 @@ def needs_bricks(volume, budget, extra, max_size):
         return (f"{nx}x{ny}x{nz} voxels exceed this driver's 3-D texture limit of {max_size} "
                 f"per axis")
     data = texture_bytes(shape, volume.dtype, rebased=rebase_on_upload(volume))
+    if max_bytes is not None and data > max_bytes:
+        return (f"{nx}x{ny}x{nz} {volume.dtype} voxels need a texture of {_mib(data)}, over "
+                f"this driver's largest texture ({_mib(max_bytes)})")
     need = data + int(extra) * nx * ny * nz
     if need <= budget:
         return None
@@ -584,11 +617,12 @@ class VolumeTextures:
     """
 
     def __init__(self, ctx, volume, max_size, *, budget=None, on_large="error",
-                 budget_source=None, layout="auto", max_layers=None):
-        data = volume.data
-        fmt = TEX_FORMAT.get(data.dtype)
-        if fmt is None and data.dtype.kind not in "uif":
-            raise TypeError(f"cannot upload volume data of dtype {data.dtype}")
+                 budget_source=None, layout="auto", max_layers=None, max_bytes=None):
+        dtype = np.dtype(volume.dtype)
+        fmt = TEX_FORMAT.get(dtype)
+        if fmt is None and dtype.kind not in "uifb":
+            raise TypeError(f"cannot upload volume data of dtype {dtype}")
+        self.max_bytes = max_bytes
         self.ctx = ctx
         self.key = None
         self.budget = budget
@@ -633,17 +667,19 @@ class VolumeTextures:
         return CELL_LAYOUTS[self.texels]
 
     def _upload(self, volume):
-        data = volume.data
-        nz, ny, nx = data.shape
-        fmt = TEX_FORMAT.get(data.dtype)
+        nz, ny, nx = volume.shape
+        dtype = np.dtype(volume.dtype)
+        fmt = TEX_FORMAT.get(dtype)
         self.value_range = volume.value_range
+        scale = None
         if rebase_on_upload(volume):  # float64, 64-bit ints, extreme ranges
-            data, self.value_range = rebased_float32(volume)
+            scale, self.value_range = rebase_scale(volume)
             fmt = TEX_FORMAT[np.dtype(np.float32)]
-        data = np.ascontiguousarray(data)
-        texels = texel_layout(self.layout, data.dtype, data.shape, self.budget, self.max_layers)
+            dtype = np.dtype(np.float32)
+        texels = texel_layout(self.layout, dtype, volume.shape, self.budget, self.max_layers,
+                              max_bytes=self.max_bytes)
         try:
-            tex = self._layout_texture(texels, data, fmt)
+            tex = self._layout_texture(texels, volume, dtype, fmt, scale)
         except MemoryError:
             if texels in ("gather", "voxel"):
                 raise
@@ -651,7 +687,7 @@ class VolumeTextures:
             # goes up in bricks where even that is refused)
             texels = "voxel" if self.max_layers is not None and nz > self.max_layers \
                 else "gather"
-            tex = self._layout_texture(texels, data, fmt)
+            tex = self._layout_texture(texels, volume, dtype, fmt, scale)
         self.texels = texels
         tex.filter = (_NEAREST, _NEAREST)
         tex.repeat_x = tex.repeat_y = False
@@ -667,38 +703,62 @@ class VolumeTextures:
         self.filter_scale = (1.0, 0.0)
         self._filter_tried = False
 
-    def _layout_texture(self, texels, data, fmt):
-        """The data texture of ``data`` in the texel layout ``texels``."""
-        nz, ny, nx = data.shape
-        what = f"{nx}x{ny}x{nz} {data.dtype} volume"
+    def _layout_texture(self, texels, volume, dtype, fmt, scale):
+        """The data texture in the texel layout ``texels``, allocated empty and filled a slab
+        of z slices at a time (:data:`UPLOAD_SLAB_BYTES` of data), so that the layout's copy
+        (pairs, cells, the rebased float32 values) never exists for the whole volume at once,
+        and a lazy volume is read slab by slab from its store."""
+        nz, ny, nx = volume.shape
+        what = f"{nx}x{ny}x{nz} {volume.dtype} volume"
         if texels == "cell8":
-            tex = self._texture((nx, ny, nz), 2, cell_corners_8(data), "u4",
-                                f"{what} (cell layout)")
+            layout, components, tdtype, array = cell_corners_8, 2, "u4", False
+            what += " (cell layout)"
         elif texels == "cell4":
-            tex = self._texture((nx, ny, nz), 4, cell_corners(data), fmt[0],
-                                f"{what} (cell layout)")
+            layout, components, tdtype, array = cell_corners, 4, fmt[0], False
+            what += " (cell layout)"
         elif texels == "pair":
-            tex = self._texture((nx, ny, nz), 1, z_pairs(data), PAIR_FORMATS[data.dtype][1],
-                                f"{what} (pair layout)", array=True)
+            layout, components, tdtype, array = z_pairs, 1, PAIR_FORMATS[dtype][1], True
+            what += " (pair layout)"
         else:
-            tex = self._texture((nx, ny, nz), 1, data, fmt[0], what,
-                                array=texels == "gather")
+            layout, components, tdtype, array = None, 1, fmt[0], texels == "gather"
+        per = int(ny) * int(nx) * dtype.itemsize * (8 if texels.startswith("cell") else 2)
+        step = int(max(1, min(nz, UPLOAD_SLAB_BYTES // max(per, 1))))
+        nbytes = texture_bytes(volume.shape, dtype) * {"cell8": 8, "cell4": 4, "pair": 2}.get(
+            texels, 1)
+        tex = self._texture((nx, ny, nz), components, None, tdtype, what, array=array,
+                            nbytes=nbytes)
+        for z0 in range(0, nz, step):
+            z1 = min(z0 + step, nz)
+            top = min(z1 + 1, nz) if layout is not None else z1  # the next slice, for z pairs
+            src = source_slab(volume, z0, top) if scale is None \
+                else rebased_slab(volume, z0, top, scale)
+            src = np.ascontiguousarray(src)
+            if dtype.kind == "b" or src.dtype != dtype:
+                src = src.astype(dtype)
+            block = src if layout is None else layout(src)[: z1 - z0]
+            tex.write(np.ascontiguousarray(block), viewport=(0, 0, z0, nx, ny, z1 - z0),
+                      alignment=1)
         return tex
 
-    def _texture(self, size, components, data, dtype, what, array=False):
-        """A 3-D texture of ``data`` (passed by buffer, no copy), or with ``array`` a 2-D array
-        texture of its z slices; MemoryError when the driver cannot hold it (large uploads check
-        the GL error flag for GL_OUT_OF_MEMORY)."""
+    def _texture(self, size, components, data, dtype, what, array=False, nbytes=None):
+        """A 3-D texture of ``data`` (passed by buffer, no copy; ``None``: allocated empty, of
+        ``nbytes``), or with ``array`` a 2-D array texture of its z slices; MemoryError when
+        the driver cannot hold it (large uploads check the GL error flag for
+        GL_OUT_OF_MEMORY)."""
+        nbytes = data.nbytes if data is not None else int(nbytes or 0)
+        if self.max_bytes is not None and nbytes > self.max_bytes:
+            raise MemoryError(f"a {what} of {_mib(nbytes)} is over this driver's largest "
+                              f"texture ({_mib(self.max_bytes)})")
         try:
             make = self.ctx.texture_array if array else self.ctx.texture3d
             tex = make(size, components, data=data, dtype=dtype, alignment=1)
         except Exception as exc:
-            raise MemoryError(f"could not upload a {what} ({_mib(data.nbytes)}) to the GPU: "
+            raise MemoryError(f"could not upload a {what} ({_mib(nbytes)}) to the GPU: "
                               f"{exc}") from exc
-        if data.nbytes >= _CHECKED_UPLOAD_BYTES and self.ctx.error == "GL_OUT_OF_MEMORY":
+        if nbytes >= _CHECKED_UPLOAD_BYTES and self.ctx.error == "GL_OUT_OF_MEMORY":
             tex.release()
             raise MemoryError(f"the driver ran out of memory uploading a {what} "
-                              f"({_mib(data.nbytes)}); lower Renderer(memory_budget=...)")
+                              f"({_mib(nbytes)}); lower Renderer(memory_budget=...)")
         return tex
 
     @property
@@ -857,6 +917,7 @@ class VolumeTextures:
         new.key = None
         new.budget, new.budget_source = self.budget, self.budget_source
         new.layout, new.max_layers = self.layout, self.max_layers
+        new.max_bytes = self.max_bytes
         new.data = new.gradient = new.filtered = None
         new.plan, new.proxy = self.plan, self.proxy
         new._ref = weakref.ref(volume)
