@@ -1,6 +1,10 @@
 """Tests for vdtf.read: every supported format, axis order, keyword overrides and bad files."""
 
+import gzip
+import os
+import pickle
 import re
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +13,7 @@ import pyvista as pv
 
 import vdtf
 from vdtf import Volume
-from vdtf.io import SUPPORTED_SUFFIXES
+from vdtf.io import SUPPORTED_SUFFIXES, VolumeFileError
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 needs_shared = pytest.mark.skipif(not SHARED.is_dir(), reason=f"shared data folder {SHARED} absent")
@@ -139,7 +143,9 @@ def test_pyvista_scalars_keyword(tmp_path):
 
 def test_vtk_file_with_a_mesh_is_rejected(tmp_path):
     pv.Sphere().save(tmp_path / "sphere.vtk")
-    with pytest.raises(ValueError, match=r"sphere\.vtk holds a PolyData, not image data"):
+    # refused from its header, before VTK reads the mesh
+    with pytest.raises(VolumeFileError, match=r"sphere\.vtk: DATASET is POLYDATA: the file holds "
+                                              r"a PolyData, not image data"):
         vdtf.read(tmp_path / "sphere.vtk")
 
 
@@ -324,10 +330,11 @@ def test_unsupported_suffix_lists_supported(tmp_path):
     assert {".vti", ".vtk", ".nrrd", ".mhd", ".nii", ".npy", ".raw"} <= set(SUPPORTED_SUFFIXES)
 
 
-def test_directory_is_rejected(tmp_path):
+def test_a_directory_that_is_not_a_zarr_store_is_rejected(tmp_path):
+    # every directory goes to vdtf.chunked.open_zarr, which refuses one without zarr metadata
     folder = tmp_path / "series.dcm"
     folder.mkdir()
-    with pytest.raises(ValueError, match="is a directory"):
+    with pytest.raises(ValueError, match=re.escape(str(folder)) + ".*not a zarr store"):
         vdtf.read(folder)
 
 
@@ -354,3 +361,271 @@ def test_uppercase_suffix(tmp_path):
     np.save(tmp_path / "a.npy", DATA)
     (tmp_path / "a.npy").rename(tmp_path / "A.NPY")
     assert vdtf.read(tmp_path / "A.NPY").name == "A"
+
+
+# ---------------------------------------------------------------------- headers that lie
+# Each of these aborted the process (std::bad_alloc inside VTK) or read silently wrong data
+# before the headers were checked in Python (issue 27); now each is a VolumeFileError that
+# names the file, the field and the sizes, raised before any reader allocates.
+def meta(tmp_path, dims, etype="MET_UCHAR", data_file="v.raw", extra=""):
+    path = tmp_path / "v.mhd"
+    path.write_text(f"ObjectType = Image\nNDims = 3\nDimSize = {dims}\nElementType = {etype}\n"
+                    f"{extra}ElementDataFile = {data_file}\n")
+    return path
+
+
+def test_the_issues_huge_mhd_is_refused_by_max_bytes(tmp_path):
+    (tmp_path / "v.raw").write_bytes(bytes(1000))
+    path = meta(tmp_path, "100000 100000 100000")
+    with pytest.raises(VolumeFileError) as info:
+        vdtf.read(path)
+    err = info.value
+    assert err.field == "DimSize" and err.claimed == 10 ** 15 and err.path == str(path)
+    # the default limit is the memory this machine has free, and the message says so
+    assert "the memory available on this machine" in str(err)
+    assert err.available == pytest.approx(vdtf.headers.available_memory(), rel=0.5)
+
+
+def test_the_issues_short_mhd_is_truncated_not_zeros(tmp_path):
+    # 64³ float32 claims 1048576 bytes; the data file has 1000: VTK read it as (64, 64, 64)
+    (tmp_path / "v.raw").write_bytes(bytes(1000))
+    path = meta(tmp_path, "64 64 64", "MET_FLOAT")
+    msg = (re.escape(str(path)) + r": DimSize claims 64 × 64 × 64 voxels of MET_FLOAT \(1048576 "
+           r"bytes\), but the data file .*v\.raw holds 1000: the data is truncated")
+    with pytest.raises(VolumeFileError, match=msg) as info:
+        vdtf.read(path)
+    assert (info.value.claimed, info.value.available) == (1048576, 1000)
+
+
+@pytest.mark.parametrize("dims, words", [("-10 10 10", r"DimSize\[0\] must be in \[1, 2147483647\], got -10"),
+                                         ("0 10 10", r"DimSize\[0\] must be in \[1, 2147483647\], got 0"),
+                                         ("10 10.5 10", r"DimSize\[1\] must be a positive integer size, got '10.5'"),
+                                         ("10 10", r"DimSize must hold 3 sizes, got 2"),
+                                         ("10 10 4294967296", r"DimSize\[2\] must be in .*got 4294967296")])
+def test_bad_mhd_sizes(tmp_path, dims, words):
+    (tmp_path / "v.raw").write_bytes(bytes(1000))
+    with pytest.raises(VolumeFileError, match=words):
+        vdtf.read(meta(tmp_path, dims))
+
+
+def test_the_issues_gzip_nrrd_stops_at_the_claim(tmp_path):
+    # 2048³ uchar claims 8 GiB; the gzip stream holds 1 MiB: refused from the stream's size
+    # (deflate expands a byte to at most 1032) without decompressing anything
+    header = "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2048 2048 2048\nencoding: gzip\n\n"
+    path = tmp_path / "bomb.nrrd"
+    path.write_bytes(header.encode() + gzip.compress(bytes(2 ** 20)))
+    with pytest.raises(VolumeFileError, match=r"sizes claims 2048 × 2048 × 2048 voxels of uchar "
+                                              r"\(8589934592 bytes\).*deflate stream.*truncated"):
+        vdtf.read(path, max_bytes=2 ** 34)
+
+
+def test_a_gzip_stream_is_decompressed_in_bounded_chunks(tmp_path):
+    # 32³ claimed (32768 bytes), the stream expands to 64 MiB: the check stops after
+    # 32769 bytes (the claim and one more), so it is quick and takes no memory
+    header = "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 32 32 32\nencoding: gzip\n\n"
+    path = tmp_path / "bomb.nrrd"
+    path.write_bytes(header.encode() + gzip.compress(bytes(64 * 2 ** 20)))
+    with pytest.raises(VolumeFileError, match="expands to more: the data is longer"):
+        vdtf.read(path)
+    # and a stream shorter than its claim is truncated, not zero-padded
+    # (incompressible bytes, so the stream is long enough to be decompressed)
+    path.write_bytes(header.encode() + gzip.compress(np.random.default_rng(0).bytes(1000)))
+    with pytest.raises(VolumeFileError, match=r"expands to 1000: the data is truncated"):
+        vdtf.read(path)
+
+
+@pytest.mark.parametrize("suffix, body", [
+    (".nhdr", "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 5000 5000 5000\nencoding: raw\n"
+              "data file: v.raw\n"),
+    (".vti", '<VTKFile type="ImageData" version="0.1"><ImageData WholeExtent="0 99999 0 99999 '
+             '0 99999" Origin="0 0 0" Spacing="1 1 1"><Piece Extent="0 99999 0 99999 0 99999">'
+             '<PointData><DataArray type="UInt8" Name="s" format="ascii">1 2 3</DataArray>'
+             '</PointData></Piece></ImageData></VTKFile>\n'),
+])
+def test_the_issues_huge_headers_are_refused(tmp_path, suffix, body):
+    (tmp_path / "v.raw").write_bytes(bytes(1000))
+    path = tmp_path / f"v{suffix}"
+    path.write_text(body)
+    with pytest.raises(VolumeFileError, match=re.escape(str(path)) + r": (sizes|WholeExtent) "
+                                              r"claims .*more than max_bytes="):
+        vdtf.read(path)
+
+
+def test_the_issues_huge_nifti_is_refused(tmp_path):
+    # a valid NIfTI-1 header (written by VTK) whose dim says 30000³
+    path = tmp_path / "v.nii"
+    grid().save(path)
+    raw = bytearray(path.read_bytes())
+    raw[40:48] = np.array([3, 30000, 30000, 30000], dtype="<i2").tobytes()
+    path.write_bytes(bytes(raw))
+    with pytest.raises(VolumeFileError, match=r"dim claims 30000 × 30000 × 30000 voxels of int16"):
+        vdtf.read(path)
+    # within max_bytes it is the data that is short
+    with pytest.raises(VolumeFileError, match=r"dim claims .*54000000000000 bytes\), but v\.nii "
+                                              r"after vox_offset 352 holds 840: the data is "
+                                              r"truncated"):
+        vdtf.read(path, max_bytes=2 ** 60)
+
+
+def test_max_bytes_refuses_a_big_file_before_reading_it(tmp_path):
+    np.save(tmp_path / "a.npy", DATA)                       # 840 bytes of int16
+    with pytest.raises(VolumeFileError, match=r"shape \(7, 6, 10\) of int16, 840 bytes, more "
+                                              r"than max_bytes=839"):
+        vdtf.read(tmp_path / "a.npy", max_bytes=839)
+    check(vdtf.read(tmp_path / "a.npy", max_bytes=840), spacing=(1, 1, 1), origin=(0, 0, 0))
+    DATA.astype("<i2").tofile(tmp_path / "v.raw")
+    with pytest.raises(VolumeFileError, match="shape claims 7 × 6 × 10 voxels of int16, 840"):
+        vdtf.read(tmp_path / "v.raw", shape=DATA.shape, dtype=np.int16, max_bytes=100)
+    with pytest.raises(TypeError, match="max_bytes"):
+        vdtf.read(tmp_path / "a.npy", max_bytes=1.5)
+    with pytest.raises(ValueError, match="max_bytes"):
+        vdtf.read(tmp_path / "a.npy", max_bytes=-1)
+
+
+def test_volume_file_error_is_a_value_error_that_pickles():
+    err = VolumeFileError("a.mhd", "DimSize", "claims 10 bytes, the file holds 5", claimed=10,
+                          available=5)
+    assert isinstance(err, ValueError)
+    back = pickle.loads(pickle.dumps(err))
+    assert (str(back), back.field, back.claimed, back.available) == \
+        (str(err), "DimSize", 10, 5)
+
+
+# ---------------------------------------------------------------------- data files named by headers
+def test_data_files_are_found_next_to_the_header_not_the_working_directory(tmp_path, monkeypatch):
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "v.mhd").write_text(META_HEADER.format("data/v.bin"))
+    (tmp_path / "sub" / "data").mkdir()
+    DATA.astype("<i2").tofile(tmp_path / "sub" / "data" / "v.bin")
+    (tmp_path / "sub" / "v.nhdr").write_text(
+        "NRRD0004\ntype: short\ndimension: 3\nsizes: 10 6 7\nendian: little\nencoding: raw\n"
+        "data file: data/v.bin\n")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    check(vdtf.read(tmp_path / "sub" / "v.mhd"))
+    check(vdtf.read(tmp_path / "sub" / "v.nhdr"), spacing=(1, 1, 1), origin=(0, 0, 0))
+
+
+@pytest.mark.parametrize("suffix, header, field", [
+    (".mhd", META_HEADER.format("gone.raw"), "ElementDataFile"),
+    (".nhdr", "NRRD0004\ntype: short\ndimension: 3\nsizes: 10 6 7\nendian: little\n"
+              "encoding: raw\ndata file: gone.raw\n", "data file"),
+])
+def test_a_missing_data_file_is_named(tmp_path, suffix, header, field):
+    path = tmp_path / f"v{suffix}"
+    path.write_text(header)
+    with pytest.raises(VolumeFileError, match=rf"{field} names the data file 'gone\.raw', which "
+                                              rf"does not exist \(looked for .*gone\.raw\)"):
+        vdtf.read(path)
+
+
+@pytest.mark.parametrize("suffix, header", [
+    (".mhd", META_HEADER.format("LIST\nslice0.raw\nslice1.raw")),
+    (".mhd", META_HEADER.format("slice%03d.raw 0 6 1")),
+    (".nhdr", "NRRD0004\ntype: short\ndimension: 3\nsizes: 10 6 7\nendian: little\n"
+              "encoding: raw\ndata file: LIST\nslice0.raw\n"),
+    (".nhdr", "NRRD0004\ntype: short\ndimension: 3\nsizes: 10 6 7\nendian: little\n"
+              "encoding: raw\ndata file: slice%03d.raw 0 6 1 2\n"),
+])
+def test_lists_of_data_files_are_refused_clearly(tmp_path, suffix, header):
+    path = tmp_path / f"v{suffix}"
+    path.write_text(header)
+    with pytest.raises(VolumeFileError, match=r"(ElementDataFile|data file) = .* is not "
+                                              r"supported; join"):
+        vdtf.read(path)
+
+
+def test_a_data_file_that_is_not_a_regular_file_is_refused(tmp_path):
+    os.mkfifo(tmp_path / "pipe.raw")            # reading it would block for ever
+    path = meta(tmp_path, "4 4 4", data_file="pipe.raw")
+    with pytest.raises(VolumeFileError, match="pipe.raw, which is not a regular file"):
+        vdtf.read(path)
+    os.mkfifo(tmp_path / "pipe.npy")
+    with pytest.raises(ValueError, match="is not a regular file"):
+        vdtf.read(tmp_path / "pipe.npy")
+
+
+# ---------------------------------------------------------------------- what VTK misreads
+@pytest.mark.parametrize("suffix, body, words", [
+    # VTK's MetaImage reader reads MET_LONG into int64 from 4-byte data and corrupts its heap
+    # on MET_LONG_LONG
+    (".mha", META_HEADER.replace("MET_SHORT", "MET_LONG_LONG").format("LOCAL"),
+     "ElementType MET_LONG_LONG is not read correctly"),
+    # VTK's NRRD reader takes text encodings as raw bytes and ignores the byte order of gzip data
+    (".nrrd", "NRRD0004\ntype: short\ndimension: 3\nsizes: 10 6 7\nendian: little\n"
+              "encoding: ascii\n\n1 2 3", "encoding 'ascii' is not supported"),
+    (".nrrd", "NRRD0004\ntype: short\ndimension: 3\nsizes: 10 6 7\nendian: big\n"
+              "encoding: gzip\n\n", "endian big with encoding gzip is not supported"),
+    (".nrrd", "NRRD0004\ntype: short\ndimension: 3\nsizes: 10 6 7\nendian: little\n"
+              "encoding: raw\nbyte skip: 4\n\n", "byte skip = 4 is not supported"),
+    (".nrrd", "NRRD0004\ntype: short\ndimension: 3\nsizes: 10 6 7\nencoding: raw\n\n",
+     "endian must be little or big for short data"),
+])
+def test_files_vtk_would_misread_are_refused(tmp_path, suffix, body, words):
+    path = tmp_path / f"v{suffix}"
+    path.write_bytes(body.encode() + DATA.astype("<i8").tobytes())
+    with pytest.raises(VolumeFileError, match=words):
+        vdtf.read(path)
+
+
+def test_compressed_metaimage_is_checked_and_read(tmp_path):
+    packed = zlib.compress(DATA.astype("<i2").tobytes())
+    header = META_HEADER.replace("ElementDataFile", f"CompressedData = True\nCompressedDataSize = "
+                                                    f"{len(packed)}\nElementDataFile")
+    path = tmp_path / "v.mha"
+    path.write_bytes(header.format("LOCAL").encode() + packed)
+    check(vdtf.read(path))
+    short = zlib.compress(DATA.astype("<i2").tobytes()[:500])
+    path.write_bytes(header.replace(str(len(packed)), str(len(short))).format("LOCAL").encode()
+                     + short)
+    with pytest.raises(VolumeFileError, match=r"DimSize claims .*\(840 bytes\), but the "
+                                              r"compressed data in .* expands to 500"):
+        vdtf.read(path)
+
+
+@pytest.mark.parametrize("mode, compressor", [("ascii", None)] + [
+    (m, c) for m in ("binary", "appended-raw", "appended-base64") for c in (None, "ZLib", "LZMA")])
+def test_vti_data_shorter_than_its_extent_is_refused(tmp_path, mode, compressor):
+    # a valid file from VTK's writer, its extent then widened by one slice: the arrays are a
+    # slice short, whatever their encoding
+    from vtkmodules.vtkIOXML import vtkXMLImageDataWriter
+
+    w = vtkXMLImageDataWriter()
+    w.SetInputData(grid())
+    path = tmp_path / "v.vti"
+    w.SetFileName(str(path))
+    {"ascii": w.SetDataModeToAscii, "binary": w.SetDataModeToBinary}.get(
+        mode, w.SetDataModeToAppended)()
+    w.SetEncodeAppendedData(mode == "appended-base64")
+    w.SetCompressorTypeToNone() if compressor is None else \
+        getattr(w, f"SetCompressorTypeTo{compressor}")()
+    w.Write()
+    check(vdtf.read(path))
+    raw = path.read_bytes()
+    assert raw.count(b'Extent="0 9 0 5 0 6"') == 2
+    path.write_bytes(raw.replace(b'Extent="0 9 0 5 0 6"', b'Extent="0 9 0 5 0 7"'))
+    with pytest.raises(VolumeFileError, match=r"DataArray 'density' (claims 480 values of Int16 "
+                                              r".*truncated|holds a 840-byte block, but 480 "
+                                              r"values of Int16 need 960 bytes|has compressed "
+                                              r"blocks of 840 bytes in all, but 480 values)"):
+        vdtf.read(path)
+
+
+# ---------------------------------------------------------------------- zarr stores
+def test_zarr_stores_go_to_open_zarr(tmp_path):
+    zarr = pytest.importorskip("zarr")
+    pytest.importorskip("vdtf.chunked")
+    store = tmp_path / "scan.ome.zarr"
+    z = zarr.open_array(str(store), mode="w", shape=DATA.shape, chunks=(4, 6, 10),
+                        dtype=DATA.dtype)
+    z[:] = DATA
+    vol = vdtf.read(store, value_range=(-100, 400))
+    assert vol.name == "scan" and vol.shape == DATA.shape and vol.value_range == (-100, 400)
+    np.testing.assert_array_equal(np.asarray(vol.data), DATA)
+    with pytest.raises(ValueError, match=r"shape=\(2, 2, 2\) does not apply to a zarr store"):
+        vdtf.read(store, shape=(2, 2, 2))
+    np.save(tmp_path / "a.npy", DATA)
+    with pytest.raises(ValueError, match="level=1 applies only to zarr stores"):
+        vdtf.read(tmp_path / "a.npy", level=1)
+    assert ".zarr" in SUPPORTED_SUFFIXES

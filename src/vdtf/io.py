@@ -1,4 +1,9 @@
-"""Reading volumes from files: VTK/ITK/NRRD/NIfTI formats through pyvista, numpy files, raw bytes."""
+"""Reading volumes from files: VTK/ITK/NRRD/NIfTI formats through pyvista, numpy files, raw bytes,
+zarr stores (lazily, through :mod:`vdtf.chunked`).
+
+Every file's header is checked in Python before a reader allocates anything
+(:mod:`vdtf.headers`): a header that lies about its sizes gets a :class:`VolumeFileError`, never
+an abort or silently wrong data."""
 
 from __future__ import annotations
 
@@ -8,18 +13,21 @@ from pathlib import Path
 
 import numpy as np
 
+from .headers import VolumeFileError, available_memory, npz_members, require_memory, verify
 from .validation import check_choice, check_dtype, check_int, check_ints, check_path
 from .volume import Volume
 
-__all__ = ["read", "SUPPORTED_SUFFIXES"]
+__all__ = ["read", "SUPPORTED_SUFFIXES", "VolumeFileError"]
 
 # Suffixes read with pyvista.read (VTK readers); the result must be image data.
 _PYVISTA_SUFFIXES = (".vti", ".vtk", ".vtr", ".mha", ".mhd", ".nrrd", ".nhdr", ".nii", ".nii.gz",
                      ".dcm")
 _NUMPY_SUFFIXES = (".npy", ".npz")
 _RAW_SUFFIXES = (".raw",)
-SUPPORTED_SUFFIXES = _PYVISTA_SUFFIXES + _NUMPY_SUFFIXES + _RAW_SUFFIXES
-"""tuple of str: the file suffixes :func:`read` understands."""
+_ZARR_SUFFIXES = (".zarr",)
+SUPPORTED_SUFFIXES = _PYVISTA_SUFFIXES + _NUMPY_SUFFIXES + _RAW_SUFFIXES + _ZARR_SUFFIXES
+"""tuple of str: the file suffixes :func:`read` understands (``.zarr`` covers ``.ome.zarr``;
+any directory is read as a zarr store)."""
 
 _BYTE_ORDERS = {"little": "<", "big": ">", "native": "=", "<": "<", ">": ">", "=": "="}
 
@@ -35,8 +43,28 @@ def _stem(path, suffix):
     return path.name[: len(path.name) - len(suffix)] if suffix else path.name
 
 
+def _is_zarr(path):
+    return path.name.lower().endswith(".zarr") or path.is_dir()
+
+
+def _zarr_name(path):
+    name = path.name
+    for suffix in (".ome.zarr", ".zarr"):
+        if name.lower().endswith(suffix):
+            return name[: len(name) - len(suffix)] or name
+    return name
+
+
+def _memory_limit(max_bytes):
+    """``(limit, where it came from)``: the keyword, or the memory available on this machine."""
+    if max_bytes is not None:
+        return check_int(max_bytes, "max_bytes", minimum=0), None
+    found = available_memory()
+    return found, ("the memory available on this machine" if found is not None else None)
+
+
 def read(path, *, shape=None, dtype=None, scalars=None, spacing=None, origin=None,
-         value_range=None, offset=0, byte_order="little"):
+         value_range=None, offset=0, byte_order="little", max_bytes=None, level=None):
     """Read a volume from a file.
 
     Parameters
@@ -52,6 +80,11 @@ def read(path, *, shape=None, dtype=None, scalars=None, spacing=None, origin=Non
           (or the key named by ``scalars``); optional keys ``"spacing"`` and ``"origin"``
           (x, y, z) are honoured.
         - ``.raw``: headerless bytes; ``shape`` and ``dtype`` are required.
+        - a directory, or a name ending in ``.zarr`` (``.ome.zarr``): a zarr store or OME-Zarr
+          image, opened lazily by :func:`vdtf.chunked.open_zarr` (with ``level``,
+          ``value_range`` and the name passed on).
+
+        Every header is checked before a reader allocates (see Notes).
     shape : tuple of 3 int, optional
         ``(nz, ny, nx)`` of a ``.raw`` file (C order, x fastest).
     dtype : numpy dtype, optional
@@ -68,6 +101,13 @@ def read(path, *, shape=None, dtype=None, scalars=None, spacing=None, origin=Non
         Bytes to skip at the start of a ``.raw`` file (a header).
     byte_order : {"little", "big", "native"}, optional
         Byte order of a multi-byte ``.raw`` file. The loaded data is converted to native order.
+    max_bytes : int, optional
+        The most bytes the data may take in memory; a file whose header implies more is refused
+        before anything is read. Default: the memory available on this machine
+        (:func:`vdtf.headers.available_memory`, the number is stated in the error). A zarr store
+        is read lazily, chunk by chunk, and does not use it.
+    level : int, optional
+        The resolution level of a multiscale (OME-Zarr) image; zarr stores only.
 
     Returns
     -------
@@ -81,11 +121,28 @@ def read(path, *, shape=None, dtype=None, scalars=None, spacing=None, origin=Non
         (``shape`` not integers, ``dtype`` not a dtype, ``offset`` not an integer).
     FileNotFoundError
         If ``path`` does not exist.
+    VolumeFileError
+        (a ``ValueError``) If the header does not match the data or claims more than
+        ``max_bytes``: a size that is not a positive integer, an unknown element type, data
+        shorter or longer than the header implies (for compressed data: what it decompresses
+        to), a missing data file; the message names the file, the field, the claimed and the
+        available sizes.
     ValueError
         If the suffix is not supported (the message lists the supported ones), if a ``.raw``
         file comes without ``shape`` and ``dtype`` or its size does not match them, if the file
         is corrupt or does not hold a 3-D scalar volume (the message names the file), or if a
         keyword is invalid or does not apply to the format.
+
+    Notes
+    -----
+    Before a reader (VTK through pyvista, or numpy) sees a file, its header is parsed in Python
+    (:func:`vdtf.headers.verify`): the sizes must be positive integers, the element type known,
+    the bytes they imply must fit in ``max_bytes`` and match the data present: the file size
+    for raw encodings, the value count for text, and for compressed data the decompressed size,
+    found in bounded chunks so that a compression bomb stops at the claimed size. A data file
+    the header names (MetaImage ``ElementDataFile``, NRRD ``data file``) is resolved relative
+    to the header. So a file whose header lies gets a clear error, never an abort of the
+    process (VTK's ``std::bad_alloc``) or data padded with zeros.
 
     Examples
     --------
@@ -99,16 +156,23 @@ def read(path, *, shape=None, dtype=None, scalars=None, spacing=None, origin=Non
     Volume(shape=(2, 3, 4), dtype=uint16, spacing=(1, 1, 2), value_range=(0, 23), name='ramp')
     """
     path = Path(check_path(path))
+    if _is_zarr(path):
+        return _read_zarr(path, level=level, value_range=value_range, spacing=spacing,
+                          origin=origin, others=dict(shape=shape, dtype=dtype, scalars=scalars,
+                                                     offset=offset, byte_order=byte_order))
     suffix = _suffix(path)
-    if suffix not in SUPPORTED_SUFFIXES:
+    if suffix not in SUPPORTED_SUFFIXES or suffix in _ZARR_SUFFIXES:
         raise ValueError(
             f"unsupported file type {suffix or '(no suffix)'!r} for {path}; supported: "
             + " ".join(SUPPORTED_SUFFIXES)
         )
+    if level is not None:
+        raise ValueError(f"level={level!r} applies only to zarr stores, not to {suffix} ({path})")
     if not path.exists():
         raise FileNotFoundError(f"no such file: {path}")
-    if path.is_dir():
-        raise ValueError(f"{path} is a directory; vdtf.read reads a single file")
+    if not path.is_file():
+        raise ValueError(f"{path} is not a regular file (a device, socket or pipe); vdtf.read "
+                         "reads files")
     is_raw = suffix in _RAW_SUFFIXES
     if not is_raw:
         for key, value, default in (("shape", shape, None), ("dtype", dtype, None),
@@ -120,16 +184,20 @@ def read(path, *, shape=None, dtype=None, scalars=None, spacing=None, origin=Non
     if scalars is not None and suffix in (".npy", ".raw"):
         raise ValueError(f"scalars={scalars!r} does not apply to {suffix} files ({path})")
     name = _stem(path, suffix)
+    limit, source = _memory_limit(max_bytes)
 
     if suffix in _PYVISTA_SUFFIXES:
+        verify(path, suffix, max_bytes=limit, source=source)
         vol = _read_pyvista(path, scalars, name)
         file_spacing = file_origin = None
     elif suffix == ".npy":
+        verify(path, suffix, max_bytes=limit, source=source)
         data, file_spacing, file_origin = _read_npy(path), None, None
     elif suffix == ".npz":
-        data, file_spacing, file_origin = _read_npz(path, scalars)
+        data, file_spacing, file_origin = _read_npz(path, scalars, limit, source)
     else:
-        data, file_spacing, file_origin = _read_raw(path, shape, dtype, offset, byte_order), None, None
+        data, file_spacing, file_origin = _read_raw(path, shape, dtype, offset, byte_order, limit,
+                                                    source), None, None
 
     if suffix not in _PYVISTA_SUFFIXES:
         try:
@@ -152,6 +220,29 @@ def read(path, *, shape=None, dtype=None, scalars=None, spacing=None, origin=Non
         vol.origin = origin
     if value_range is not None:
         vol.value_range = value_range
+    return vol
+
+
+def _read_zarr(path, *, level, value_range, spacing, origin, others):
+    """A zarr store or OME-Zarr image, opened lazily by :func:`vdtf.chunked.open_zarr`."""
+    defaults = dict(shape=None, dtype=None, scalars=None, offset=0, byte_order="little")
+    for key, value in others.items():
+        if value is not defaults[key] and value != defaults[key]:
+            raise ValueError(f"{key}={value!r} does not apply to a zarr store ({path})")
+    if not path.exists():
+        raise FileNotFoundError(f"no such zarr store or directory: {path}")
+    try:
+        from .chunked import open_zarr
+    except ModuleNotFoundError as exc:
+        if exc.name != f"{__package__}.chunked":
+            raise
+        raise ValueError(f"{path} is a directory or zarr store; reading one needs "
+                         "vdtf.chunked, which this installation lacks") from None
+    vol = open_zarr(path, level=level, value_range=value_range, name=_zarr_name(path))
+    if spacing is not None:
+        vol.spacing = spacing
+    if origin is not None:
+        vol.origin = origin
     return vol
 
 
@@ -210,40 +301,39 @@ def _read_npy(path):
         raise ValueError(f"could not read {path} as a .npy file: {exc}") from exc
 
 
-def _read_npz(path, scalars):
+def _read_npz(path, scalars, limit, source):
+    members = npz_members(path, max_bytes=limit, source=source)
+    keys = list(members)
+    if scalars is not None:
+        if scalars not in members:
+            raise ValueError(f"scalars={scalars!r} is not a key of {path}; it has {keys}")
+        key = scalars
+    elif "data" in members:
+        key = "data"
+    else:
+        key = next((k for k in keys if k not in ("spacing", "origin")
+                    and len(members[k][0]) == 3), None)
+    if key is None:
+        shapes = ", ".join(f"{k!r} {members[k][0]}" for k in keys) or "none"
+        raise ValueError(f"{path} holds no 3-D array among its arrays: {shapes}")
+    shape, dt, nbytes = members[key]
+    require_memory(path, f"array {key!r}", nbytes, limit, f"shape {shape} of {dt}",
+                   source=source)
+    for small in ("spacing", "origin"):
+        if small in members and members[small][2] > 4096:
+            raise VolumeFileError(path, f"array {small!r}", f"has shape {members[small][0]}, "
+                                                           "expected 3 numbers (x, y, z)")
     try:
         with np.load(path, allow_pickle=False) as archive:
-            keys = list(archive.files)
-            if scalars is not None:
-                if scalars not in keys:
-                    raise KeyError(scalars)
-                key = scalars
-            elif "data" in keys:
-                key = "data"
-            else:
-                key = None
-                for k in keys:
-                    if k in ("spacing", "origin"):
-                        continue
-                    if np.ndim(archive[k]) == 3:
-                        key = k
-                        break
-            if key is None:
-                shapes = ", ".join(f"{k!r} {archive[k].shape}" for k in keys) or "none"
-                raise LookupError(f"no 3-D array among its arrays: {shapes}")
             data = archive[key]
-            spacing = archive["spacing"] if "spacing" in keys else None
-            origin = archive["origin"] if "origin" in keys else None
-    except KeyError:
-        raise ValueError(f"scalars={scalars!r} is not a key of {path}; it has {keys}") from None
-    except LookupError as exc:
-        raise ValueError(f"{path} holds {exc}") from None
+            spacing = archive["spacing"] if "spacing" in members else None
+            origin = archive["origin"] if "origin" in members else None
     except Exception as exc:  # BadZipFile, ValueError, OSError, EOFError, ...
         raise ValueError(f"could not read {path} as a .npz file: {exc}") from exc
     return data, spacing, origin
 
 
-def _read_raw(path, shape, dtype, offset, byte_order):
+def _read_raw(path, shape, dtype, offset, byte_order, limit, source):
     if shape is None or dtype is None:
         missing = " and ".join(k for k, v in (("shape", shape), ("dtype", dtype)) if v is None)
         raise ValueError(
@@ -258,7 +348,12 @@ def _read_raw(path, shape, dtype, offset, byte_order):
     offset = check_int(offset, "offset", minimum=0)
     size = path.stat().st_size
     available = size - offset
-    expected = int(np.prod(shape_t)) * dt.itemsize
+    count = 1
+    for n in shape_t:
+        count *= n
+    expected = count * dt.itemsize
+    require_memory(path, "shape", expected, limit,
+                   f"{' × '.join(map(str, shape_t))} voxels of {np.dtype(dtype)}", source=source)
     if available != expected:
         what = "is truncated: it has" if available < expected else "is too long: it has"
         after = f" after offset {offset}" if offset else ""
@@ -267,7 +362,7 @@ def _read_raw(path, shape, dtype, offset, byte_order):
             f"{shape_t} dtype {np.dtype(dtype)}"
         )
     try:
-        data = np.fromfile(path, dtype=dt, count=int(np.prod(shape_t)), offset=offset)
+        data = np.fromfile(path, dtype=dt, count=count, offset=offset)
     except Exception as exc:
         raise ValueError(f"could not read {path}: {exc}") from exc
     return data.reshape(shape_t)
