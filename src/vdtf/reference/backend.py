@@ -10,6 +10,7 @@ from ..validation import FILTERINGS, INTEGRATIONS, check_choice, check_filtering
 from .adjoint import visibility_gradient
 from .forward import DESCRIPTION, render, transmittance, visibility_histogram
 from .twod import render_2d, visibility_gradient_2d, visibility_histogram_2d
+from .voxels import memory_budget
 
 __all__ = ["ReferenceRenderer", "REFERENCE_METHODS"]
 
@@ -33,6 +34,17 @@ def _check_method(method, name="histogram_method"):
     return "reference"
 
 
+def _within_budget(method):
+    """Run a hook with the reference's reads held to the backend's ``memory_budget``."""
+    import functools
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with memory_budget(self.memory_budget):
+            return method(self, *args, **kwargs)
+    return wrapper
+
+
 class ReferenceRenderer(BackendBase):
     """The float64 reference as a backend object, interchangeable with :class:`vdtf.Renderer`.
 
@@ -47,6 +59,11 @@ class ReferenceRenderer(BackendBase):
     size : (int, int), optional
         Image size ``(width, height)`` that overrides every camera's size (as
         :class:`vdtf.Renderer`'s ``size``).
+    memory_budget : int, optional
+        Bytes of voxels a call may hold: a volume over it is read brick by brick
+        (:mod:`vdtf.reference.voxels`), with the same results bit for bit, and
+        ``info["bricks"]`` says how many bricks it has. A lazy volume (zarr, Dask) is always
+        read so (512 MiB of bricks kept unless a budget is given). ``None``: no limit.
 
     Attributes
     ----------
@@ -87,11 +104,13 @@ class ReferenceRenderer(BackendBase):
                                 precision="float64", shading=True, filtering=_FILTERINGS,
                                 piece_methods=REFERENCE_METHODS)
 
-    def __init__(self, size=None):
+    def __init__(self, size=None, *, memory_budget=None):
         from ..camera import Camera
+        from ..validation import check_memory_budget
 
         # the camera validates a size as it does its own
         self.size = None if size is None else Camera.orbit(size=size).size
+        self.memory_budget = check_memory_budget(memory_budget)
         self._released = False
 
     def __enter__(self):
@@ -130,6 +149,7 @@ class ReferenceRenderer(BackendBase):
                              f"{s.bins_for(tf)} on the reference (it has 'sampled')")
         return kw
 
+    @_within_budget
     def _histogram(self, volume, tf, camera, s):
         self._check_alive()
         _check_method(s.histogram_method)
@@ -137,11 +157,13 @@ class ReferenceRenderer(BackendBase):
         fn = visibility_histogram_2d if s.is_2d(tf) else visibility_histogram
         return fn(volume, tf, camera, **self._fields(s, tf))
 
+    @_within_budget
     def _gradient(self, volume, tf, camera, importance, s, normalized):
         self._check_alive()
         fn = visibility_gradient_2d if s.is_2d(tf) else visibility_gradient
         return fn(volume, tf, camera, importance, normalized=normalized, **self._fields(s, tf))
 
+    @_within_budget
     def _render(self, volume, tf, camera, s, *, colormap, background, shading, filtering,
                 method):
         self._check_alive()
@@ -153,6 +175,7 @@ class ReferenceRenderer(BackendBase):
                   shading=shading, min_transmittance=s.min_transmittance,
                   **self._fields(s, tf, region=False))
 
+    @_within_budget
     def _transmittance(self, volume, tf, camera, s):
         self._check_alive()
         check_skip_threshold(s.skip_threshold)

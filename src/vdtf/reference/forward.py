@@ -10,7 +10,8 @@ from ..histogram import VisibilityHistogram
 from ..sampling import (check_background, check_flag, check_min_transmittance, info_record,
                         prepare, resolve_colormap)
 from .geometry import _interpolate, _stream
-from ..shading import gradient_field, shading_factor
+from .voxels import brick_count, voxel_reader
+from ..shading import shading_factor
 
 __all__ = ["render", "visibility_histogram", "transmittance", "DESCRIPTION"]
 
@@ -45,7 +46,7 @@ def _forward(volume, plan, bins, interpolation, ext, colours=None, weights=None,
     rgb = np.zeros((npix, 3)) if colours is not None else None
     lw = np.zeros(npix) if weights is not None else None
     count = 0
-    grad = gradient_field(volume) if shading else None
+    grad = voxel_reader(volume, "gradient") if shading else None
     if stream is None:
         stream = _stream(volume, plan, bins, interpolation, prep, geometry=shading,
                          pixels=pixels)
@@ -76,8 +77,10 @@ def _forward(volume, plan, bins, interpolation, ext, colours=None, weights=None,
 
 
 def _info(prep, count, seconds):
-    return info_record(prep, method="reference", renderer=DESCRIPTION, seconds=seconds,
+    info = info_record(prep, method="reference", renderer=DESCRIPTION, seconds=seconds,
                        samples=count)
+    info["bricks"] = brick_count(prep.volume)
+    return info
 
 
 def visibility_histogram(volume, tf, camera, *, bins=256, slices=256, interpolation="linear",

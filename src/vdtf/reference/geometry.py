@@ -7,26 +7,36 @@ from __future__ import annotations
 import numpy as np
 
 from ..sampling import is_preintegrated
+from .voxels import voxel_reader
 
 __all__ = ["samples", "segments"]
 
 def _interpolate(volume, c, interpolation, field=None):
     """Values at voxel coordinates ``c`` ``(M, 3)`` ordered (x, y, z), float64.
 
-    ``field`` is an array shaped like the data (optionally with a trailing component axis)
-    sampled with the same weights; by default the data relative to the low end of the value
-    range, ``v − lo`` (with ±inf replaced by the ends of the range), which keeps the
-    interpolation precise for data far from zero.
+    ``field`` is an array shaped like the data (optionally with a trailing component axis), or
+    a function of flat voxel indices (:func:`vdtf.reference.voxels.voxel_reader`), sampled
+    with the same weights; by default the data relative to the low end of the value range,
+    ``v − lo`` (with ±inf replaced by the ends of the range), which keeps the interpolation
+    precise for data far from zero. The data is read through
+    :func:`~vdtf.reference.voxels.voxel_reader`: from bricks for a lazy volume or one over the
+    reference's memory budget, with the same values.
     """
-    data = volume.data if field is None else field
+    raw = field is None
+    if raw:
+        take = voxel_reader(volume)
+    elif callable(field):
+        take = field
+    else:
+        nz, ny, nx = field.shape[:3]
+        take = field.reshape((nz * ny * nx,) + field.shape[3:]).__getitem__
     lo = volume.value_range[0]
-    nz, ny, nx = data.shape[:3]
-    flat = data.reshape((nz * ny * nx,) + data.shape[3:])
+    nz, ny, nx = volume.shape
     n = np.array([nx, ny, nz])
 
     def g(index):
-        v = flat[index].astype(np.float64)
-        return _finite_ends(volume, v) - lo if field is None else v
+        v = take(index).astype(np.float64)
+        return _finite_ends(volume, v) - lo if raw else v
 
     if interpolation == "nearest":
         i = np.minimum(np.floor(c + 0.5).astype(np.int64), n - 1)
@@ -35,10 +45,10 @@ def _interpolate(volume, c, interpolation, field=None):
     f = c - i0
     base = (i0[:, 2] * ny + i0[:, 1]) * nx + i0[:, 0]
     sx, sy, sz = 1, nx, nx * ny
-    shape = (-1,) + (1,) * (data.ndim - 3)
-    fx, fy, fz = (f[:, k].reshape(shape) for k in range(3))
+    fx, fy, fz = (f[:, k] for k in range(3))
 
     def mix(a, b, t):
+        t = t.reshape(t.shape + (1,) * (a.ndim - 1))
         return a * (1.0 - t) + b * t
 
     c00 = mix(g(base), g(base + sx), fx)

@@ -13,6 +13,7 @@ from ..sampling import (check_background, check_flag, check_min_transmittance, i
 from .adjoint import _adjoint_sweep
 from .forward import DESCRIPTION, _forward, _pixels, visibility_histogram  # noqa: F401 (doctest)
 from .geometry import _interpolate, samples
+from .voxels import brick_count, voxel_reader
 
 __all__ = ["visibility_histogram_2d", "visibility_gradient_2d", "render_2d", "samples_2d",
            "gradient_bins"]
@@ -29,7 +30,7 @@ def gradient_bins(volume, c, interpolation, bins_g, field=None):
     """
     from ..volume import GRADIENT_LEVELS
 
-    gn = volume.normalize_gradient() if field is None else field
+    gn = voxel_reader(volume, "gradmag") if field is None else field
     g = _interpolate(volume, c, interpolation, gn)
     if interpolation == "nearest":
         # a voxel's g' is q/GRADIENT_LEVELS exactly: its bin in integers, exact on the edges
@@ -45,7 +46,7 @@ def samples_2d(volume, plan, bins, interpolation="linear", *, pixels=None, geome
     ``geometry`` each item also holds the samples' voxel coordinates and ray directions (as
     :func:`samples`)."""
     nv, ng = bins
-    gn = volume.normalize_gradient()
+    gn = voxel_reader(volume, "gradmag")
     for pix, b, r, c, d in samples(volume, plan, nv, interpolation, geometry=True,
                                    pixels=pixels):
         if pix.size == 0:
@@ -115,6 +116,7 @@ def render_2d(volume, tf, camera, *, bins=(256, 64), slices=256, colormap=None,
 def _info_2d(prep, bins2d, count, seconds, method="reference", renderer=DESCRIPTION):
     info = info_record(prep, method=method, renderer=renderer, seconds=seconds, samples=count)
     info["bins"] = tuple(bins2d)
+    info["bricks"] = brick_count(prep.volume)
     return info
 
 
