@@ -230,7 +230,8 @@ class BrickedTextures:
         self.layout_ = brick_layout(volume.dims, edge)
         self._volume = volume
         self._resident = OrderedDict()  # brick index -> VolumeTextures
-        self.uploads = 0
+        self.uploads = 0          # brick uploads so far
+        self.upload_seconds = 0.0  # their time (reading, layout, upload)
         fmt = TEX_FORMAT.get(np.dtype(volume.dtype))
         self.kind = 0 if rebase_on_upload(volume) or fmt is None else fmt[1]
         self.cell_layout = 0
@@ -290,9 +291,16 @@ class BrickedTextures:
         """The bricks front to back for ``camera``."""
         return self.layout_.order(camera, self._volume)
 
-    def brick_textures(self, brick, *, shading=False, two_d=False):
+    def brick_textures(self, brick, *, shading=False, two_d=False, ahead=()):
         """The :class:`VolumeTextures` of ``brick``, uploaded unless resident, with the
-        gradient texture (``shading``) and the value-and-gradient texture (``two_d``)."""
+        gradient texture (``shading``) and the value-and-gradient texture (``two_d``).
+
+        Where the budget is full, the bricks the pass has done go first, the one done last
+        first (a pass visits every brick in turn, and the next pass does so again: so the
+        bricks it starts with stay), then the least recently used of those still ``ahead``.
+        """
+        import time
+
         from ..volume import Volume
 
         tex = self._resident.get(brick.index)
@@ -310,10 +318,14 @@ class BrickedTextures:
         sub = Volume(data, spacing=spacing, origin=origin, value_range=vol.value_range)
         if two_d:
             sub.gradient_range = vol.gradient_range
+        t0 = time.perf_counter()
         need = brick.voxels * _bytes_per_voxel(vol, (12 if shading else 0)
                                                + (8 if two_d else 0))
+        ahead = set(ahead)
         while self._resident and self.nbytes + need > self.budget:
-            self._resident.popitem(last=False)[1].release()
+            done = [k for k in self._resident if k not in ahead]
+            key = done[-1] if done else next(iter(self._resident))
+            self._resident.pop(key).release()
         tex = VolumeTextures(self.ctx, sub, self.max_size, budget=None, on_large="error",
                              layout=self._brick_layout(sub), max_layers=self.max_layers)
         if shading:
@@ -322,6 +334,7 @@ class BrickedTextures:
             tex.gradient_magnitude_texture(sub)
         self._resident[brick.index] = tex
         self.uploads += 1
+        self.upload_seconds += time.perf_counter() - t0
         return tex
 
     def _brick_layout(self, sub):
@@ -350,6 +363,41 @@ def _tex_bytes(t):
     """Bytes of one moderngl texture."""
     return int(t.width * t.height * getattr(t, "depth", getattr(t, "layers", 1)) * t.components
                * _TEXEL.get(t.dtype, 4))
+
+
+def screen_box(lo, hi, prep):
+    """The GL pixel box ``(x0, y0, x1, y1)`` (rows from the bottom, half-open) that holds the
+    rays meeting the box of owner keys ``[lo, hi)`` widened as ``brick_depths()`` of
+    ``common.glsl`` widens it, a pixel more on each side; ``None`` (every pixel) where a
+    corner lies at or behind the eye of a perspective camera."""
+    from .geometry import view_half_extents
+
+    cam = prep.plan.camera
+    vol = prep.volume
+    w, h = cam.size
+    a = np.asarray(lo, dtype=np.float64) - 1.5
+    b = np.asarray(hi, dtype=np.float64) + 1.0
+    corners = np.array([[(a, b)[i][0], (a, b)[j][1], (a, b)[k][2]]
+                        for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    p = np.asarray(vol.origin) + corners * np.asarray(vol.spacing)
+    d = p - np.asarray(cam.eye, dtype=np.float64)
+    hw, hh = view_half_extents(cam)
+    x = d @ np.asarray(cam.right)
+    y = d @ np.asarray(cam.up)
+    if cam.projection == "perspective":
+        depth = d @ np.asarray(cam.forward)
+        if np.any(depth <= 1e-9 * max(1.0, float(np.abs(d).max()))):
+            return None
+        x, y = x / depth, y / depth
+    u = (x / hw + 1.0) * 0.5 * w
+    v = (y / hh + 1.0) * 0.5 * h
+    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(v))):
+        return None
+    x0 = int(np.clip(np.floor(u.min()) - 1, 0, w))
+    x1 = int(np.clip(np.ceil(u.max()) + 1, 0, w))
+    y0 = int(np.clip(np.floor(v.min()) - 1, 0, h))
+    y1 = int(np.clip(np.ceil(v.max()) + 1, 0, h))
+    return (x0, y0, x1, y1)
 
 
 def run_bricks(resources, holder, prep, defines, **kw):
@@ -382,7 +430,8 @@ def run_bricks(resources, holder, prep, defines, **kw):
     out = {}
     last = len(order) - 1
     for i, brick in enumerate(order):
-        tex = holder.brick_textures(brick, shading=shading, two_d=two_d)
+        ahead = [b.index for b in order[i + 1:]]
+        tex = holder.brick_textures(brick, shading=shading, two_d=two_d, ahead=ahead)
         lo, hi = brick.owned(volume.dims, prep.interpolation)
         d = dict(defines, DATA_KIND=tex.kind, CELL_LAYOUT=tex.cell_layout,
                  PAIR_BITS=tex.pair_bits, HW_FILTER=0, FILTER_PAIRS=0,
@@ -392,5 +441,5 @@ def run_bricks(resources, holder, prep, defines, **kw):
         nz, ny, nx = (s.stop - s.start for s in brick.block)
         out = run_compute(resources, tex, prep, d, brick={
             "offset": brick.start, "dims": (nx, ny, nz), "lo": lo, "hi": hi,
-            "first": i == 0, "last": i == last}, **kw)
+            "first": i == 0, "last": i == last, "box": screen_box(lo, hi, prep)}, **kw)
     return out

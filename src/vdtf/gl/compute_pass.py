@@ -125,6 +125,14 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
     bx0, by0, bx1, by1 = gl_region_box(prep.region, (w, h))
     gx = (bx1 - bx0 + LOCAL_SIZE - 1) // LOCAL_SIZE
     gy = (by1 - by0 + LOCAL_SIZE - 1) // LOCAL_SIZE
+    copies_full = gx * gy
+    box = None
+    if brick is not None and not brick["first"] and brick.get("box") is not None:
+        # a later brick: only the pixels whose rays can meet it (the first starts them all)
+        x0, y0, x1, y1 = brick["box"]
+        box = (max(bx0, x0), max(by0, y0), min(bx1, x1), min(by1, y1))
+        gx = max(0, (box[2] - box[0] + LOCAL_SIZE - 1) // LOCAL_SIZE)
+        gy = max(0, (box[3] - box[1] + LOCAL_SIZE - 1) // LOCAL_SIZE)
     d = dict(defines, BINS=bins)
     integration = getattr(prep, "integration", "sampled")
     preint = is_preintegrated(integration)
@@ -178,6 +186,8 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
                           ("u_own_hi", "hi")):
             prog[name].value = tuple(int(v) for v in brick[key])
         prog["u_first"].value = int(brick["first"])
+        if box is not None:
+            prog["u_region_box"].value = box
         carry = resources.buffer("carry", 32 * w * h)
         carry.bind_to_storage_buffer(STORAGE_BINDINGS["carry"])
     if preint:
@@ -207,14 +217,14 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
         sums.bind_to_storage_buffer(STORAGE_BINDINGS["sums"])
         resources.table("weights", weights if weights is not None else adjoint["w"]).use(
             TEXTURE_UNITS["weights"])
-    copies = gx * gy if "SHARED_GRAD" in d else 1
+    copies = copies_full if "SHARED_GRAD" in d else 1
     if adjoint is not None:
         grad = resources.buffer("grad", 4 * bins * copies)
         if first:
             grad.clear()
         grad.bind_to_storage_buffer(STORAGE_BINDINGS["grad"])
         resources.table("dtau", adjoint["dtau"]).use(TEXTURE_UNITS["dtau"])
-    if not plan.empty:
+    if not plan.empty and gx > 0 and gy > 0:
         prog.run(gx, gy, 1)
     if brick is not None:
         resources.ctx.memory_barrier()  # the next brick reads what this one wrote
