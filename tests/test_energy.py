@@ -95,20 +95,73 @@ def test_similarity_term_is_the_mean_squared_difference(vol, cam, tf):
 
 
 def test_visibility_term_is_minus_the_weighted_normalized_histogram(vol, cam, tf):
+    # the paper's eq. 6 by name: E_V = -Σ I·VHn
     vh = vdtf.reference.visibility_histogram(vol, tf, cam, **KW)
+    paper = dict(REF, visibility_energy="paper")
     # importance 1 everywhere: Σ VHn = 1, so E_V = -1
-    e = evaluate(vol, tf, cam, importance=np.ones(64), **REF)
+    e = evaluate(vol, tf, cam, importance=np.ones(64), **paper)
     assert e.terms["V"] == pytest.approx(-1.0, abs=1e-12)
+    assert e.visibility_energy == "paper"
     # importance = indicator of bin 20: E_V = -VHn[20]
     ind = np.zeros(64)
     ind[20] = 1.0
-    e = evaluate(vol, tf, cam, importance=ind, **REF)
+    e = evaluate(vol, tf, cam, importance=ind, **paper)
     assert e.terms["V"] == pytest.approx(-vh.normalized()[20], rel=1e-12)
-    # default importance O = A: E_V = -Σ A·VHn
+    # default importance O = A: E_V = -Σ A·VHn, and "auto" is the paper's term there
     e = evaluate(vol, tf, cam, **REF)
+    assert e.visibility_energy == "paper"
     assert e.terms["V"] == pytest.approx(-(gaussians(tf, 64) @ vh.normalized()), rel=1e-12)
     assert e.visibility == -e.terms["V"]
     np.testing.assert_allclose(e.histogram.values, vh.values, rtol=1e-13)
+
+
+def test_log_visibility_term_is_minus_the_log_of_the_important_share(vol, cam, tf):
+    # with importance= given the default E_V is -ln s, s = Σ Î·VHn, Î = I/max I
+    vhn = vdtf.reference.visibility_histogram(vol, tf, cam, **KW).normalized()
+    # importance 1 everywhere: s = 1, so E_V = -ln 1 = 0
+    e = evaluate(vol, tf, cam, importance=np.ones(64), **REF)
+    assert e.visibility_energy == "log"
+    assert e.important_share == pytest.approx(1.0, abs=1e-12)
+    assert e.terms["V"] == pytest.approx(0.0, abs=1e-12)
+    # importance 5 on bins 20..29 and 0 elsewhere: Î is the indicator, E_V = -ln Σ VHn[20:30]
+    imp = np.zeros(64)
+    imp[20:30] = 5.0
+    e = evaluate(vol, tf, cam, importance=imp, **REF)
+    s = vhn[20:30].sum()
+    assert e.important_share == pytest.approx(s, rel=1e-12)
+    assert e.terms["V"] == pytest.approx(-np.log(s), rel=1e-12)
+    # the importance's scale does not matter (Î = I/max I), unlike the paper's eq. 6
+    e2 = evaluate(vol, tf, cam, importance=imp / 5.0, **REF)
+    assert e2.terms["V"] == pytest.approx(e.terms["V"], rel=1e-13)
+    np.testing.assert_allclose(e2.grad, e.grad, rtol=1e-10, atol=1e-15)
+    # its gradient is the paper's of Î divided by the share, one sweep: the same passes
+    p = evaluate(vol, tf, cam, importance=imp / 5.0, visibility_energy="paper", **REF)
+    np.testing.assert_allclose(e.grad_terms["V"], p.grad_terms["V"] / s, rtol=1e-10,
+                               atol=1e-15)
+    assert e.info["passes"] == p.info["passes"] == 1
+
+
+@pytest.mark.parametrize("mode", ["log", "kl"])
+def test_revealing_terms_match_central_differences(vol, cam, tf, mode):
+    imp = vdtf.GaussianMixture([0.7], [0.1], [1.0])
+    obj = Objective(vol, tf, cam, importance=imp, visibility_energy=mode, context=None, **REF)
+    theta = tf.params.copy()
+    theta[2] = 0.2
+    e = obj(theta)
+    fd = np.zeros(theta.size)
+    for i in range(theta.size):
+        h = 1e-6
+        d = np.zeros(theta.size)
+        d[i] = h
+        fd[i] = (obj._total(theta + d) - obj._total(theta - d)) / (2 * h)
+    assert rel_err(e.grad, fd) < 1e-5
+    if mode == "kl":
+        # KL(t ‖ VHn) to t = Î/Σ Î over the bins: a histogram, then a sweep with its weights
+        t = imp.opacity(64) / imp.opacity(64).sum()
+        vhn = e.histogram.normalized()
+        q = (vhn + 1e-6) / (1 + 64e-6)
+        assert e.terms["V"] == pytest.approx(float(np.sum(t * np.log(t / q))), rel=1e-9)
+        assert e.info["passes"] == 2
 
 
 def test_constraint_term_by_hand(vol, cam):
@@ -236,10 +289,15 @@ def test_view_that_misses_the_volume(vol, tf):
 def test_constant_volume(cam, tf):
     # every sample falls into one bin b0: VHn = δ_b0 whatever A, so E_V = -I[b0], ∇E_V = 0
     vol = vdtf.Volume(np.full((24, 24, 24), 3.0, np.float32))
-    e = evaluate(vol, tf, cam, importance=np.linspace(0, 1, 64), **REF)
+    imp = np.linspace(0.5, 1, 64)
+    e = evaluate(vol, tf, cam, importance=imp, visibility_energy="paper", **REF)
     b0 = int(np.flatnonzero(e.histogram.values)[0])
     assert np.count_nonzero(e.histogram.values) == 1
-    assert e.terms["V"] == pytest.approx(-np.linspace(0, 1, 64)[b0], abs=1e-15)
+    assert e.terms["V"] == pytest.approx(-imp[b0], abs=1e-15)
+    np.testing.assert_allclose(e.grad_terms["V"], 0.0, atol=1e-12)
+    # the log term: s = Î[b0] = I[b0]/max I whatever A, so E_V = -ln Î[b0], ∇E_V = 0
+    e = evaluate(vol, tf, cam, importance=imp, **REF)
+    assert e.terms["V"] == pytest.approx(-np.log(imp[b0]), rel=1e-12)
     np.testing.assert_allclose(e.grad_terms["V"], 0.0, atol=1e-12)
 
 

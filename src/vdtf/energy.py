@@ -55,7 +55,8 @@ from .shares import (BIN_TARGET_FLOOR, SHARE_FLOOR, check_visibility_target, com
 from .transfer import GaussianMixture, TransferFunction
 from .transfer2d import GaussianMixture2D, TransferFunction2D, table_2d
 
-__all__ = ["Energy", "Objective", "evaluate", "GRADIENTS", "OPEN_BOUND_MARGIN",
+__all__ = ["Energy", "Objective", "evaluate", "GRADIENTS", "OPEN_BOUND_MARGIN", "MAX_PEAK",
+           "VISIBILITY_ENERGIES", "resolve_visibility_energy", "view_regions",
            "FD_STEP_FLOAT64", "FD_STEP_FLOAT32", "FIT_CHOICES", "CONTEXT_FLOOR",
            "CONTEXT_MIN_SHARE", "check_cameras", "check_fit", "check_context", "start_bounds",
            "check_bounds", "check_weights", "check_gradient", "check_tf", "fd_scales"]
@@ -65,6 +66,10 @@ __all__ = ["Energy", "Objective", "evaluate", "GRADIENTS", "OPEN_BOUND_MARGIN",
 #: half a bin (``0.5/bins``): a bell narrower than that falls between the bin centres, where the
 #: opacity table is evaluated, and would vanish from the rendering.
 OPEN_BOUND_MARGIN = 1e-4
+
+#: The largest peak of a bell in the default bounds (:func:`start_bounds`): an opacity of 1 is
+#: an infinite extinction, a point where the pre-integrated energy is not continuous.
+MAX_PEAK = 0.999
 
 #: Default relative finite-difference step on the float64 reference.
 FD_STEP_FLOAT64 = 1e-5
@@ -128,6 +133,119 @@ def fd_scales(tf):
     return np.maximum(1.0, np.abs(theta))
 
 
+#: The visibility terms ``visibility_energy=`` names (see :func:`resolve_visibility_energy`).
+VISIBILITY_ENERGIES = ("auto", "log", "paper", "kl")
+
+
+def resolve_visibility_energy(choice, visibility_target, importance_given, importance):
+    """Which visibility term ``E_V`` an energy uses.
+
+    Parameters
+    ----------
+    choice : {"auto", "log", "paper", "kl"}
+        ``"log"``: ``E_V = −ln s`` with the important share ``s = Σ_b Î[b]·VHn[b]``,
+        ``Î = I/max I`` (scale-free: what reveals a hidden feature, docs/optimization.md);
+        ``"paper"``: ``E_V = −Σ_b I[b]·VHn[b]`` (paper eq. 6, linear);
+        ``"kl"``: ``KL(t ‖ VHn)`` to the importance-weighted bin distribution ``t = Î/Σ Î``;
+        ``"auto"``: ``"log"`` when ``importance=`` is given (a feature to reveal), else the
+        paper's eq. 6 with ``I = O``, and the divergence to the target with a visibility target.
+    visibility_target : VisibilityTarget or None
+    importance_given : bool
+        Whether the caller gave ``importance=`` (else ``I = O``).
+    importance : ndarray
+        The importance table ``I``.
+
+    Returns
+    -------
+    {"log", "paper", "kl", "target"}
+
+    Raises
+    ------
+    ValueError
+        For an unknown name, a term other than ``"auto"`` with a visibility target, or ``"log"``
+        / ``"kl"`` with an importance that is negative somewhere or nowhere positive.
+    """
+    validation.check_choice(choice, "visibility_energy", VISIBILITY_ENERGIES)
+    if visibility_target is not None:
+        if choice != "auto":
+            raise ValueError(f"visibility_energy={choice!r} cannot be combined with a "
+                             f"visibility_target (E_V is then the divergence KL(target ‖ "
+                             f"achieved)); leave visibility_energy='auto'")
+        return "target"
+    if choice == "auto":
+        choice = "log" if importance_given else "paper"
+    if choice in ("log", "kl"):
+        if np.any(importance < 0.0) or not np.any(importance > 0.0):
+            raise ValueError(f"visibility_energy={choice!r} needs an importance >= 0 and not 0 "
+                             f"everywhere (the important share Σ Î·VHn is a share), got values "
+                             f"in [{importance.min():.6g}, {importance.max():.6g}]; use "
+                             f"visibility_energy='paper' for a signed importance")
+    return choice
+
+
+def view_regions(region, cameras, size=None):
+    """``region=`` of the energy as one region per view (each ``None``, a box or a mask).
+
+    Parameters
+    ----------
+    region : None, (x0, y0, x1, y1), ndarray of bool or sequence of them
+        One region for every view (a half-open pixel box, rows from the top, or a boolean
+        ``(H, W)`` mask, as :func:`vdtf.sampling.check_region` takes them), or one per view:
+        a sequence of ``len(cameras)`` regions (``None`` for a whole image), or a boolean
+        ``(V, H, W)`` array of masks.
+    cameras : list of Camera
+    size : (int, int), optional
+        The backend's image size, which replaces the cameras' (a renderer's ``size``).
+
+    Returns
+    -------
+    list
+        ``len(cameras)`` regions, each validated against its view's image (a box as a tuple of
+        4 ints, a mask as a boolean array, or ``None``).
+
+    Raises
+    ------
+    TypeError, ValueError
+        For a region outside its image or empty, a mask of the wrong shape, or a sequence whose
+        length is not the number of views; the message names the view (``region[v]``).
+    """
+    from .sampling import check_region
+
+    n = len(cameras)
+    if region is None:
+        return [None] * n
+    per_view = None
+    if isinstance(region, np.ndarray):
+        if region.dtype == np.bool_ and region.ndim == 3:
+            per_view = list(region)
+    elif isinstance(region, (list, tuple)) and len(region) > 0 and not all(
+            validation.is_integer(v) for v in region):
+        if all(r is None or isinstance(r, (list, tuple, np.ndarray)) for r in region):
+            per_view = list(region)
+    if per_view is not None and len(per_view) != n:
+        raise ValueError(f"region must be one region for every view or one per view "
+                         f"({n} view{'s' if n != 1 else ''}), got {len(per_view)} regions")
+    regions = per_view if per_view is not None else [region] * n
+    out = []
+    for v, (r, cam) in enumerate(zip(regions, cameras)):
+        name = f"region[{v}]" if per_view is not None else "region"
+        w, h = size if size is not None else cam.size
+        try:
+            checked = check_region(r, (w, h))
+        except (TypeError, ValueError) as exc:
+            text = str(exc)
+            if name != "region" or n > 1:
+                text = (f"{name} (for camera {v}, a {w}x{h} image): {text}")
+            raise type(exc)(text) from None
+        if checked is None:
+            out.append(None)
+        elif isinstance(r, np.ndarray) and r.dtype == np.bool_:
+            out.append(np.array(r, dtype=bool))
+        else:
+            out.append(tuple(int(x) for x in r))
+    return out
+
+
 # --------------------------------------------------------------------------------------------
 # the result
 # --------------------------------------------------------------------------------------------
@@ -167,7 +285,13 @@ class Energy:
     gradient : {"adjoint", "fd", None}
         How ``grad`` was computed.
     visibility : float
-        ``Σ I·VHn = −E_V``.
+        ``Σ I·VHn`` (``−E_V`` with ``visibility_energy="paper"``).
+    important_share : float or None
+        ``s = Σ Î·VHn`` with ``Î = I/max I``: the share of the visibility in the important
+        bins (``E_V = −ln s`` with ``"log"``); the weighted mean over the views; ``None`` when
+        ``I`` is nowhere positive.
+    visibility_energy : {"log", "paper", "kl", "target"}
+        Which ``E_V`` was used (:func:`resolve_visibility_energy`).
     visible : bool
         Whether anything is visible (``Σ VH > 0``).
     shares : ndarray of shape (K,) or None
@@ -176,9 +300,10 @@ class Energy:
     info : dict
         ``passes`` (backend calls), ``time`` (seconds), ``fd_steps`` (the steps used by
         ``"fd"``), ``samples`` (the backend's sample count, when it reports one), ``views``
-        (per view: ``E_V``, ``context``, ``shares``, ``visibility``; several views only) and
-        ``context`` (``floor``, ``protected`` (V, K) and ``penalty``, when the context term is
-        on).
+        (per view: ``E_V``, ``context``, ``shares``, ``visibility``; several views only),
+        ``context`` (``floor``, ``protected`` (V, K), ``shares`` (V, K): each view's shares,
+        and ``penalty``, when the context term is on) and ``regions`` (each view's region, or
+        ``None``).
     """
 
     total: float
@@ -199,6 +324,8 @@ class Energy:
     grad_opacity: np.ndarray | None = None
     info: dict = field(default_factory=dict)
     shares: np.ndarray | None = None
+    important_share: float | None = None
+    visibility_energy: str = "paper"
 
     @property
     def weighted_terms(self) -> dict:
@@ -222,9 +349,14 @@ def start_bounds(tf):
 
     For a :class:`~vdtf.GaussianMixture` bell ``j`` of the start keeps its place and its
     width: ``μ_j ∈ [μ_j⁰ − σ_j⁰, μ_j⁰ + σ_j⁰]``, ``σ_j ∈ [σ_j⁰/2, 2σ_j⁰]``; its peak may take any
-    value in ``[0, 1]`` (a visibility target may need it 100× smaller), and the context term
-    keeps a bell the user drew from vanishing from the image. Other transfer functions use
+    value in ``[0, MAX_PEAK]`` (a visibility target may need it 100× smaller), and the context
+    term keeps a bell the user drew from vanishing from the image. Other transfer functions use
     ``tf.default_bounds()``.
+
+    The peak stops at :data:`MAX_PEAK` = 0.999, not 1: an opacity of exactly 1 in a bin is an
+    infinite extinction ``ε = −ln(1 − A)``, where the energy of the pre-integrated passes
+    jumps as a bell's mean moves (measured on the head of ``benchmarks/design_quality.py``: a
+    step of ~5e-4 in E, so a line search there finds no decrease); at 0.999 it is smooth.
     """
     if isinstance(tf, GaussianMixture2D):
         return tf.start_bounds()
@@ -234,7 +366,7 @@ def start_bounds(tf):
     m, s = tf.means, tf.sigmas
     k = tf.n_components
     lo = np.stack([m - s, 0.5 * s, np.zeros(k)], axis=1).ravel()
-    hi = np.stack([m + s, np.minimum(2.0 * s, 1e3), np.ones(k)], axis=1).ravel()
+    hi = np.stack([m + s, np.minimum(2.0 * s, 1e3), np.full(k, MAX_PEAK)], axis=1).ravel()
     return lo, hi
 
 
@@ -244,7 +376,7 @@ class _View:
     responsibilities of the shares (``*_t``)."""
 
     __slots__ = ("value", "penalty", "gv_a", "gv_t", "gk_a", "gk_t", "hist", "vhn", "shares",
-                 "visibility")
+                 "visibility", "important")
 
 
 # --------------------------------------------------------------------------------------------
@@ -306,7 +438,7 @@ class Objective:
     def __init__(self, volume, tf, camera, *, renderer="auto", sampling=None, target=None,
                  importance=None, weights=(0.5, 0.5, 1.0), bounds=None, fd_step=None,
                  visibility_target=None, fit="all", context="auto", view_weights=None,
-                 **options):
+                 visibility_energy="auto", region=None, **options):
         from .backend import as_backend
         from .sampling import Sampling
 
@@ -314,14 +446,29 @@ class Objective:
         self.volume = volume
         self.cameras, self.view_weights, self.several = check_cameras(camera, view_weights)
         self.camera = camera
-        self.backend, self._owned = as_backend(
-            renderer, required=("visibility_histogram", "visibility_gradient"))
         unknown = [k for k in options if k not in Sampling.fields()]
         if unknown:
             raise TypeError(f"unexpected keyword argument {unknown[0]!r} (the energy takes "
-                            f"sampling= and the fields of vdtf.Sampling: "
-                            f"{', '.join(Sampling.fields())})")
+                            f"sampling=, region=, visibility_energy= and the fields of "
+                            f"vdtf.Sampling: {', '.join(Sampling.fields())})")
         self.sampling = Sampling.merge(sampling, **options)
+        self.backend, self._owned = as_backend(
+            renderer, required=("visibility_histogram", "visibility_gradient"))
+        try:
+            self._setup(tf, target, importance, weights, bounds, fd_step, visibility_target,
+                        fit, context, visibility_energy, region)
+        except BaseException:
+            self.close()
+            raise
+
+    def _setup(self, tf, target, importance, weights, bounds, fd_step, visibility_target, fit,
+               context, visibility_energy, region):
+        """The rest of ``__init__`` (validated after the backend is open, which is released
+        again when a check fails)."""
+        # the region: one per view, measured on that view's rays (its plan carries it)
+        self.regions = view_regions(self.sampling.region if region is None else region,
+                                    self.cameras, getattr(self.backend, "size", None))
+        self.sampling = self.sampling.replace(region=None)
         bins = self.sampling.bins_for(tf)
         self.bins_2d = _bins_2d(tf, bins)
         self.bins = check_bins(bins) if self.bins_2d is None else int(np.prod(self.bins_2d))
@@ -337,6 +484,19 @@ class Objective:
                              "visibility target E_V measures the divergence from it")
         self.importance = (self.target.copy() if importance is None
                            else _table(importance, self.bins_2d or self.bins, "importance", tf))
+        if importance is not None and not np.any(self.importance != 0.0):
+            raise ValueError(f"importance is zero in every one of the {self.bins} bins, so "
+                             f"E_V would not depend on the transfer function: give the "
+                             f"importance of the feature to reveal (a transfer function or "
+                             f"{self.bins} numbers, not all 0)")
+        self.visibility_energy = resolve_visibility_energy(
+            visibility_energy, self.visibility_target, importance is not None, self.importance)
+        top = float(np.max(self.importance))
+        # Î = I/max I: the important share Σ Î·VHn lies in [0, 1] (None where I <= 0)
+        self.unit_importance = self.importance / top if top > 0.0 else None
+        self._importance_target = None
+        if self.visibility_energy == "kl":      # the importance-weighted bin distribution
+            self._importance_target = self.unit_importance / self.unit_importance.sum()
         self.bounds = check_bounds(bounds, tf)
         self.free = check_fit(fit, tf)
         floor = check_context(context)
@@ -379,14 +539,14 @@ class Objective:
         ``slices="auto"`` by the backend's estimate for the start's transfer function, so the
         energy is one function throughout)."""
         if self._plans is None:
-            s = self.sampling
-            if not s.auto:
-                self._plans = [s.resolved() for _ in self.cameras]
+            views = [self.sampling.replace(region=r) for r in self.regions]
+            if not self.sampling.auto:
+                self._plans = [s.resolved() for s in views]
                 self.plan_reports = [None for _ in self.cameras]
             else:
                 plans, reports = [], []
                 planner = getattr(self.backend, "plan", None)
-                for cam in self.cameras:
+                for cam, s in zip(self.cameras, views):
                     if callable(planner):  # the backend chooses without computing a VH
                         plan, report = planner(self.volume, self.tf, cam, sampling=s)
                         plans.append(plan)
@@ -513,36 +673,77 @@ class Objective:
         self.time += time.perf_counter() - t
         return out
 
-    def _plan_of(self, camera):
-        """The fixed plan of the view ``camera``."""
-        plans = self.plans()
-        for cam, plan in zip(self.cameras, plans):
-            if cam is camera:
-                return plan
-        return plans[0]
+    def _plan_of(self, view):
+        """The fixed plan of view ``view`` (its index), its region included."""
+        return self.plans()[view]
 
-    def _gradient_of(self, tf_theta, camera, w):
-        """``∂(Σ w·VHn)/∂A`` by one value+adjoint sweep (``w`` scaled to O(1) for the sweep)."""
+    def _gradient_of(self, tf_theta, view, w):
+        """``∂(Σ w·VHn)/∂A`` of view ``view`` by one value+adjoint sweep (``w`` scaled to
+        O(1) for the sweep)."""
         scale = float(np.max(np.abs(w), initial=0.0))
         if not scale > 0.0 or not np.isfinite(scale):
             return np.zeros(self.bins)
-        vg = self._call(self.backend.visibility_gradient, tf_theta, camera,
+        vg = self._call(self.backend.visibility_gradient, tf_theta, self.cameras[view],
                         self._bin_arg(w / scale), normalized=True,
-                        sampling=self._plan_of(camera))
+                        sampling=self._plan_of(view))
         return scale * np.asarray(vg.grad_opacity, dtype=np.float64).ravel()
 
     def protected(self):
-        """``(V, K)`` bool: the context bells of each view (start share ``>= 5 %``), or None."""
+        """``(V, K)`` bool: the context bells of each view (start share ``>= 5 %`` of that
+        view's visibility, on its region's rays), or None."""
         if self.context_floor is None:
             return None
         if self._protected is None:
             rows = []
-            for cam in self.cameras:
+            for v, cam in enumerate(self.cameras):
                 hist = self._call(self.backend.visibility_histogram, self.tf, cam,
-                                  sampling=self._plan_of(cam))
+                                  sampling=self._plan_of(v))
                 rows.append(component_shares(hist.normalized(), self.tf) >= CONTEXT_MIN_SHARE)
             self._protected = np.array(rows)
         return self._protected
+
+    def share_gradients(self, theta, pairs):
+        """The exact gradients ``∂share_j/∂θ`` of the component shares of some views.
+
+        Used by the optimizers to treat the context floor as a constraint
+        (:mod:`vdtf.optimization._constraints`). Each row costs one value+adjoint sweep with
+        the bin weights ``r_j`` (design §4) plus the analytic path through the
+        responsibilities (:func:`vdtf.shares.shares_vjp`).
+
+        Parameters
+        ----------
+        theta : array_like of shape (P,)
+        pairs : sequence of (int, int)
+            ``(view, bell)`` pairs.
+
+        Returns
+        -------
+        ndarray of shape (len(pairs), P)
+            One gradient per pair, 0 for the parameters that ``fit`` holds.
+        """
+        if not self.mixture:
+            raise TypeError(f"share gradients need a Gaussian mixture, got "
+                            f"{type(self.tf).__name__}")
+        theta = np.asarray(theta, dtype=np.float64)
+        tf_theta = self.tf_at(theta)
+        jac = self.jacobian_table(tf_theta)
+        r = responsibilities(tf_theta, self.bins_2d or self.bins)
+        out = np.zeros((len(pairs), self.n_params))
+        hists = {}
+        for row, (v, j) in enumerate(pairs):
+            scale = float(np.max(np.abs(r[j]), initial=0.0))
+            if not scale > 0.0:
+                continue
+            vg = self._call(self.backend.visibility_gradient, tf_theta, self.cameras[v],
+                            self._bin_arg(r[j] / scale), normalized=True,
+                            sampling=self._plan_of(v))
+            hists.setdefault(v, vg.histogram)
+            u = np.zeros(r.shape[0])
+            u[j] = 1.0
+            g = jac.T @ (scale * np.asarray(vg.grad_opacity, dtype=np.float64).ravel())
+            g += shares_vjp(tf_theta, hists[v].normalized(), u)
+            out[row] = np.where(self.free, g, 0.0)
+        return out
 
     def _view(self, v, tf_theta, with_grad):
         """E_V, the context penalty and their gradients for view ``v``."""
@@ -551,35 +752,51 @@ class Objective:
         out = _View()
         out.gv_a, out.gk_a = np.zeros(n), np.zeros(n)
         out.gv_t, out.gk_t = np.zeros(p), np.zeros(p)
-        target = self.visibility_target
-        if target is None and with_grad:
+        mode = self.visibility_energy
+        one_sweep = mode in ("paper", "log")   # E_V's gradient comes with its value
+        g_share = None
+        if one_sweep and with_grad:
+            weights = self.importance if mode == "paper" else self.unit_importance
             vg = self._call(self.backend.visibility_gradient, tf_theta, cam,
-                            self._bin_arg(self.importance), normalized=True,
-                            sampling=self._plan_of(cam))
+                            self._bin_arg(weights), normalized=True, sampling=self._plan_of(v))
             hist = vg.histogram
-            out.gv_a = -np.asarray(vg.grad_opacity, dtype=np.float64).ravel()
+            g_share = np.asarray(vg.grad_opacity, dtype=np.float64).ravel()
         else:
             hist = self._call(self.backend.visibility_histogram, tf_theta, cam,
-                              sampling=self._plan_of(cam))
+                              sampling=self._plan_of(v))
         vhn_2d = hist.normalized()      # (Nv, Ng) for 2D bins: shares_vjp needs the shape
         vhn = vhn_2d.ravel()
         out.hist, out.vhn = hist, vhn
         out.visibility = float(self.importance @ vhn)
+        out.important = (None if self.unit_importance is None
+                         else float(self.unit_importance @ vhn))
         r = responsibilities(tf_theta, self.bins_2d or n) if self.mixture else None
         out.shares = r @ vhn if self.mixture else None      # component_shares, r made once
         visible = hist.total > 0.0
-        if target is None:
+        if mode == "paper":
             out.value = -out.visibility
+            if g_share is not None:
+                out.gv_a = -g_share
+        elif mode == "log":
+            # E_V = −ln s, s = Σ Î·VHn: scale-free, so a share of 1e-5 pulls as hard as 0.1
+            out.value = 0.0
+            if visible:
+                share = max(out.important, SHARE_FLOOR)
+                out.value = -math.log(share)
+                if g_share is not None:
+                    out.gv_a = -g_share / share
         else:
-            if target.kind == "shares":
+            target = self.visibility_target
+            if target is not None and target.kind == "shares":
                 out.value, u = kl_divergence(target.values, out.shares, SHARE_FLOOR)
                 w = r.T @ u
             else:
-                out.value, w = kl_divergence(target.values, vhn, BIN_TARGET_FLOOR)
+                values = target.values if target is not None else self._importance_target
+                out.value, w = kl_divergence(values, vhn, BIN_TARGET_FLOOR)
                 out.value += math.log1p(n * BIN_TARGET_FLOOR)
                 u = None
             if with_grad and visible:
-                out.gv_a = self._gradient_of(tf_theta, cam, w)
+                out.gv_a = self._gradient_of(tf_theta, v, w)
                 if u is not None:
                     out.gv_t = shares_vjp(tf_theta, vhn_2d, u)
         out.penalty = 0.0
@@ -590,7 +807,7 @@ class Objective:
             out.penalty = float(gap @ gap)
             if with_grad and out.penalty > 0.0:
                 u = -2.0 * gap / f
-                out.gk_a = self._gradient_of(tf_theta, cam, r.T @ u)
+                out.gk_a = self._gradient_of(tf_theta, v, r.T @ u)
                 out.gk_t = shares_vjp(tf_theta, vhn_2d, u)
         return out
 
@@ -676,10 +893,12 @@ class Objective:
                 "samples": None if any(s is None for s in samples) else int(sum(samples))}
         if self.several:
             info["views"] = [{"E_V": o.value, "context": o.penalty, "shares": o.shares,
-                              "visibility": o.visibility} for o in views]
+                              "visibility": o.visibility, "important_share": o.important}
+                             for o in views]
         if self.context_floor is not None:
             info["context"] = {"floor": self.context_floor, "protected": self._protected,
-                               "penalty": e_k}
+                               "penalty": e_k, "shares": np.array([o.shares for o in views])}
+        info["regions"] = list(self.regions)
         if steps is not None:
             info["fd_steps"] = steps
         plan = self.plans()[0]
@@ -698,7 +917,10 @@ class Objective:
                       tf=tf_theta, weights=self.weights, bounds=self.bounds,
                       gradient=gradient, visibility=float(mean("visibility")),
                       visible=any(h.total > 0.0 for h in hists), grad_terms=grad_terms,
-                      grad_opacity=grad_opacity, info=info, shares=shares)
+                      grad_opacity=grad_opacity, info=info, shares=shares,
+                      important_share=(None if self.unit_importance is None
+                                       else float(mean("important"))),
+                      visibility_energy=self.visibility_energy)
 
     def _fd_gradient(self, theta, e0, steps):
         """Central differences of E, one-sided (second order) within 2h of the domain's edge;
@@ -730,7 +952,7 @@ class Objective:
 def evaluate(volume, tf, camera, *, renderer="auto", sampling=None, target=None,
              importance=None, weights=(0.5, 0.5, 1.0), bounds=None, gradient="adjoint",
              fd_step=None, visibility_target=None, fit="all", context="auto",
-             view_weights=None, **options):
+             view_weights=None, visibility_energy="auto", region=None, **options):
     """The energy of ``tf`` (paper eq. 8), its terms and its gradient.
 
     Parameters
@@ -751,7 +973,22 @@ def evaluate(volume, tf, camera, *, renderer="auto", sampling=None, target=None,
     target : TransferFunction or array_like of shape (bins,), optional
         The user's opacity ``O`` in ``[0, 1]``; default ``tf`` itself (then ``E_S = 0``).
     importance : TransferFunction or array_like of shape (bins,), optional
-        The importance ``I`` of E_V; default ``O``.
+        The importance ``I`` of E_V: the feature to reveal (not zero everywhere); default
+        ``O``.
+    visibility_energy : {"auto", "log", "paper", "kl"}
+        The visibility term (:func:`resolve_visibility_energy`). ``"auto"`` (default):
+        ``E_V = −ln s`` of the important share ``s = Σ Î·VHn`` when ``importance`` is given
+        (scale-free, so a feature hidden at a share of 1e-5 is pulled out; see Notes),
+        else the paper's ``E_V = −Σ I·VHn`` (eq. 6) with ``I = O``; ``"paper"`` names eq. 6
+        whatever the importance; ``"kl"`` the divergence ``KL(t ‖ VHn)`` to the
+        importance-weighted bin distribution ``t = Î/Σ Î``.
+    region : (x0, y0, x1, y1), ndarray of bool, or a sequence of them, optional
+        Measure the visibility on these pixels only: E_V, the shares, the context term and the
+        target are those of the region's rays, with their exact adjoint (the backends' region
+        histograms and gradients). A half-open pixel box (rows from the top) or a boolean
+        ``(H, W)`` mask for every view, or one per view (a sequence of ``V`` regions, ``None``
+        for a whole image, or a ``(V, H, W)`` mask array); see :func:`view_regions`. Replaces
+        ``sampling.region``.
     weights : sequence of 3 floats
         ``(β1, β2, β3)``: finite, ``>= 0`` and not all zero.
     bounds : optional
@@ -783,7 +1020,7 @@ def evaluate(volume, tf, camera, *, renderer="auto", sampling=None, target=None,
     **options
         Fields of :class:`vdtf.Sampling` (``bins``, ``slices``, ``tolerance``,
         ``integration``, ``substeps``, ``interpolation``, ``opacity_unit``,
-        ``skip_threshold``, ``histogram_method``, ``region``).
+        ``skip_threshold``, ``histogram_method``).
 
     Returns
     -------
@@ -797,13 +1034,16 @@ def evaluate(volume, tf, camera, *, renderer="auto", sampling=None, target=None,
         If ``tf`` is not a transfer function, or ``target``/``importance``/``renderer`` have the
         wrong type.
     ValueError
-        For bad ``weights``, ``gradient``, ``bounds``, tables of the wrong shape, or sampling
-        keywords out of range.
+        For bad ``weights``, ``gradient``, ``bounds``, tables of the wrong shape, an importance
+        that is zero everywhere, a region outside its image or empty (or a mask of the wrong
+        shape), or sampling keywords out of range.
 
     Notes
     -----
     ``E_S = (1/N)·Σ_b (A[b] − O[b])²`` (eq. 5, averaged over the bins), ``E_V = −Σ_b I[b]·VHn[b]``
-    (eq. 6 with the normalized VH and a general importance) or, with a visibility target ``t``,
+    (eq. 6 with the normalized VH and a general importance), ``E_V = −ln Σ_b Î[b]·VHn[b]``
+    (``"log"``: eq. 6's important share on a log scale, ``Î = I/max I``; its gradient is
+    eq. 6's divided by the share, one sweep as well) or, with a visibility target ``t``,
     ``E_V = Σ_j t_j·ln(t_j/share_j)`` (shares) or ``Σ_b t_b·ln(t_b/VHn[b])`` (bins, with
     ``VHn`` floored at 1e-6 per bin), ``E_C = Σ_i [θ_i^min − θ_i]₊² +
     [θ_i − θ_i^max]₊²`` (eq. 7), ``E = β1·E_S + β2·E_V + β3·E_C`` (eq. 8). With the adjoint,
@@ -831,5 +1071,6 @@ def evaluate(volume, tf, camera, *, renderer="auto", sampling=None, target=None,
     with Objective(volume, tf, camera, renderer=renderer, sampling=sampling, target=target,
                    importance=importance, weights=weights, bounds=bounds, fd_step=fd_step,
                    visibility_target=visibility_target, fit=fit, context=context,
-                   view_weights=view_weights, **options) as obj:
+                   view_weights=view_weights, visibility_energy=visibility_energy,
+                   region=region, **options) as obj:
         return obj(tf.params, gradient=gradient)
