@@ -193,8 +193,11 @@ def test_projection_keeps_the_parameters_in_their_domain(vol, cam, tf):
     sig, amp = seen[:, 1::3], seen[:, 2::3]
     assert sig.min() >= OPEN_BOUND_MARGIN > 0
     assert amp.min() >= 0.0 and amp.max() <= 1.0
-    # the edges were reached: the projection was needed
-    assert amp.min() == 0.0 or amp.max() == 1.0 or sig.min() == OPEN_BOUND_MARGIN
+    # the edges were reached: the projection was needed (a peak's default bound is
+    # MAX_PEAK = 0.999: an opacity of 1 is an infinite extinction)
+    assert amp.max() <= vdtf.energy.MAX_PEAK
+    assert amp.min() == 0.0 or amp.max() == vdtf.energy.MAX_PEAK \
+        or sig.min() == OPEN_BOUND_MARGIN
 
 
 def test_progress_bar(vol, cam, tf, capsys):
@@ -356,7 +359,12 @@ def test_explore_when_the_start_is_the_minimum(vol, cam, tf):
 
 def test_explore_at_the_edge_and_bad_input(vol, cam):
     tf = vdtf.GaussianMixture([0.3, 0.6, 0.95], [0.05, 0.05, 0.08], [0.2, 0.3, 1.0])
+    # the peak at 1.0 starts beyond its default bound MAX_PEAK = 0.999 and is projected there:
+    # the edge of its domain in this direction
     r = vdtf.explore(vol, tf, cam, parameter="amplitude[2]", direction=+1, **REF)
+    assert r.value == vdtf.energy.MAX_PEAK and "edge" in r.message and r.nfev == 1
+    r = vdtf.explore(vol, tf, cam, parameter="amplitude[2]", direction=+1,
+                     bounds=tf.default_bounds(), **REF)
     assert r.value == 1.0 and "edge" in r.message and r.nfev == 1
     with pytest.raises(ValueError, match="not one of"):
         vdtf.explore(vol, tf, cam, parameter="width[0]", **REF)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._constraints import FloorConstraints
 from ._linesearch import line_search
 from ._problem import finite, nothing_visible
 
@@ -29,6 +30,11 @@ def projected_gradient(x, g, lo, hi):
 
 def descent(run, x0, method, opts):
     """Steepest descent / PR+ conjugate gradients, diagonally scaled, with projection.
+
+    The context floor, when the energy has one, is a constraint the method knows: near the
+    floor the direction uses the tangent gradient of the active constraints
+    (:class:`~vdtf.optimization._constraints.FloorConstraints`), so the shares held at the
+    floor stay there while the rest of the energy goes down.
 
     Returns ``(x, e, nit, status, message)``.
     """
@@ -58,25 +64,38 @@ def descent(run, x0, method, opts):
         out = ((th < blo) | (th > bhi)) & ~prob.log
         return 1.0 / (1.0 / (s * s) + stiff * out)
 
+    cons = FloorConstraints(prob)
+    run.constraints = cons
+
+    def tangent(e, x, pg, s):
+        """The gradient the direction uses (tangent to the active floor constraints), the
+        metric, and the active set."""
+        dm = precond(e, s)
+        if not cons.enabled:
+            return pg, dm, []
+        return cons.tangent(e, x, pg, dm, lo, hi)
+
     if not finite(e):
         run.record(0, e, None, 0.0)
         return x, e, 0, 5, "The energy or its gradient at the start is not finite."
     pg = projected_gradient(x, e.grad, lo, hi)
     s = scales(e)
-    run.record(0, e, pg, 0.0, restart=True)
+    tg, dm, active = tangent(e, x, pg, s)
+    run.record(0, e, pg, 0.0, restart=True, active=active)
     d_prev = pg_prev = z_prev = None
     gamma_prev = slope_prev = None
     force_restart = True
     since_restart = 0
     nit = 0
     status, message = 1, ""
-    if np.max(np.abs(s * pg), initial=0.0) <= gtol:
+    if np.max(np.abs(s * tg), initial=0.0) <= gtol:
         why = nothing_visible(e.energy)
         if why:
             return x, e, 0, 4, f"Stopped at the start: {why}; the gradient is zero."
         return x, e, 0, 0, "The projected gradient is already below gtol at the start."
     for k in range(1, opts["maxiter"] + 1):
-        z = precond(e, s) * pg              # preconditioned gradient
+        pg = tg                             # the gradient on the active constraints' tangent
+        z = dm * pg                         # preconditioned gradient
         restarted = True
         d = -z
         if cg and not force_restart and since_restart < prob.n_free:
@@ -118,14 +137,18 @@ def descent(run, x0, method, opts):
         x, e = x_new, e_new
         pg = projected_gradient(x, e.grad, lo, hi)
         s = scales(e)
-        run.record(k, e, pg, step, restart=restarted)
+        active_prev = active
+        tg, dm, active = tangent(e, x, pg, s)
+        run.record(k, e, pg, step, restart=restarted, active=active)
         if run.notify(k, e):
             return x, e, nit, 99, "Stopped by the callback (it raised StopIteration)."
-        if np.max(np.abs(s * pg), initial=0.0) <= gtol:
-            status, message = 0, "The projected gradient is below gtol."
+        if np.max(np.abs(s * tg), initial=0.0) <= gtol:
+            status, message = 0, ("The projected gradient is below gtol." if not active else
+                                  "The projected gradient on the active context floor is "
+                                  "below gtol.")
             break
         small = dE <= ftol * max(abs(e.total), abs(e.total + dE), fscale)
-        force_restart = small
+        force_restart = small or active != active_prev   # a new active set: a new problem
         if small and restarted:
             status = 2
             message = (f"The energy decreased by less than ftol ({dE:.3g}) along the "

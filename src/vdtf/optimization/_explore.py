@@ -37,7 +37,8 @@ def parameter_index(tf, parameter):
 def explore(volume, tf, camera, *, parameter, direction=+1, step=None, max_steps=50,
             renderer="auto", sampling=None, target=None, importance=None,
             weights=(0.5, 0.5, 1.0), bounds=None, xtol=None, visibility_target=None, fit="all",
-            context="auto", view_weights=None, hard_bounds=True, **sampling_options):
+            context="auto", view_weights=None, hard_bounds=True, visibility_energy="auto",
+            region=None, **sampling_options):
     """Move one parameter in one direction until the energy reaches a local minimum (paper §4.3).
 
     Parameters
@@ -58,8 +59,9 @@ def explore(volume, tf, camera, *, parameter, direction=+1, step=None, max_steps
     renderer, sampling, target, importance, weights, bounds
         As for :func:`vdtf.optimize` (``res.backend``, ``res.sampling`` and
         ``res.error_estimate`` as there).
-    visibility_target, context, view_weights, hard_bounds
-        As for :func:`vdtf.optimize` (``camera`` may be a sequence of views too).
+    visibility_target, context, view_weights, hard_bounds, visibility_energy, region
+        As for :func:`vdtf.optimize` (``camera`` may be a sequence of views too; ``region``
+        measures the energy on a screen region's rays).
     **sampling_options
         Fields of :class:`vdtf.Sampling` (``bins``, ``slices``, ``integration``, ...).
     fit : str or array_like of bool
@@ -96,7 +98,8 @@ def explore(volume, tf, camera, *, parameter, direction=+1, step=None, max_steps
     with Objective(volume, tf, camera, renderer=renderer, sampling=sampling, target=target,
                    importance=importance, weights=weights, bounds=bounds,
                    visibility_target=visibility_target, fit=fit, context=context,
-                   view_weights=view_weights, **sampling_options) as obj:
+                   view_weights=view_weights, visibility_energy=visibility_energy,
+                   region=region, **sampling_options) as obj:
         return _explore(obj, tf, parameter, direction, step, max_steps, xtol, fit, hard_bounds)
 
 

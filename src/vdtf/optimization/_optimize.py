@@ -15,13 +15,14 @@ from ._problem import Problem, Run, nothing_visible
 from ._result import OptimizeResult
 from ._scipy import SCIPY_METHODS, minimize
 
-__all__ = ["optimize", "DEFAULT_OPTIONS", "check_options", "progress"]
+__all__ = ["optimize", "DEFAULT_OPTIONS", "check_options", "progress", "FTOL_FLOAT64",
+           "FTOL_FLOAT32"]
 
 #: Options of ``"sd"`` and ``"cg"`` and their defaults (see :func:`optimize`).
 DEFAULT_OPTIONS = {
     "maxiter": 50,
     "gtol": 1e-6,
-    "ftol": 1e-9,
+    "ftol": None,
     "disp": False,
     "step": 0.05,
     "restart": 0.2,
@@ -31,6 +32,11 @@ DEFAULT_OPTIONS = {
     "c2": None,
     "fd_step": None,
 }
+
+#: ``ftol`` by the backend's precision (``options["ftol"] = None``, the default): a decrease
+#: below the rounding of the energy (float32 renderers: ~1e-7 relative) is no progress.
+FTOL_FLOAT64 = 1e-9
+FTOL_FLOAT32 = 1e-7
 
 #: Options that only ``"sd"`` and ``"cg"`` understand.
 OWN_ONLY = ("step", "restart", "maxls", "scaling", "log_amplitudes", "c2")
@@ -49,8 +55,8 @@ def check_options(options, own):
                       stacklevel=3)
     opts.update({k: v for k, v in options.items() if k in DEFAULT_OPTIONS})
     opts["maxiter"] = check_int(opts["maxiter"], "options['maxiter']", minimum=0)
-    for key in ("gtol", "ftol"):
-        opts[key] = check_real(opts[key], f"options[{key!r}]", ge=0.0)
+    opts["gtol"] = check_real(opts["gtol"], "options['gtol']", ge=0.0)
+    opts["ftol"] = check_real(opts["ftol"], "options['ftol']", ge=0.0, allow_none=True)
     opts["step"] = check_real(opts["step"], "options['step']", gt=0.0)
     opts["restart"] = check_real(opts["restart"], "options['restart'] (Powell's restart "
                                  "threshold)", gt=0.0, le=1.0)
@@ -74,7 +80,8 @@ def progress(disp, total, desc):
 def optimize(volume, tf0, camera, *, renderer="auto", sampling=None, target=None,
              importance=None, weights=(0.5, 0.5, 1.0), bounds=None, method="cg",
              gradient="adjoint", callback=None, options=None, visibility_target=None, fit="all",
-             context="auto", view_weights=None, hard_bounds=True, **sampling_options):
+             context="auto", view_weights=None, hard_bounds=True, visibility_energy="auto",
+             region=None, **sampling_options):
     """Fit the transfer function's parameters by minimizing the energy of paper eq. 8.
 
     Parameters
@@ -97,7 +104,16 @@ def optimize(volume, tf0, camera, *, renderer="auto", sampling=None, target=None
     target : TransferFunction or array_like of shape (bins,), optional
         The user's opacity ``O`` (default: ``tf0``'s opacity).
     importance : TransferFunction or array_like of shape (bins,), optional
-        ``I`` in E_V (default ``O``).
+        ``I`` in E_V (default ``O``): the feature to reveal.
+    visibility_energy : {"auto", "log", "paper", "kl"}
+        The visibility term (:func:`vdtf.energy.evaluate`): by default ``E_V = −ln s`` of the
+        important share ``s = Σ Î·VHn`` when ``importance`` is given (scale-free: it reveals
+        a feature that starts at a share of 1e-5), else the paper's ``−Σ I·VHn`` (eq. 6);
+        ``"paper"`` names eq. 6 whatever the importance.
+    region : (x0, y0, x1, y1), ndarray of bool, or a sequence of them, optional
+        Design for a screen region: the visibility, the shares, the context term and the
+        target are measured on the region's rays only (one region for every view, or one per
+        view; :func:`vdtf.energy.view_regions`), with the exact adjoint.
     weights : sequence of 3 floats
         ``(β1, β2, β3)`` of E_S, E_V, E_C.
     bounds : optional
@@ -120,7 +136,9 @@ def optimize(volume, tf0, camera, *, renderer="auto", sampling=None, target=None
     context : "auto", float, None or False
         The context term of :func:`vdtf.energy.evaluate`: by default a bell that held at least
         5 % of the visibility at the start is kept above 2 % (the promise: it never ends below
-        1 %). ``None`` turns it off.
+        1 %). ``None`` turns it off. ``"sd"`` and ``"cg"`` treat the floor as a constraint
+        (gradient projection on the active shares, :mod:`vdtf.optimization._constraints`);
+        scipy methods see it as the penalty.
     view_weights : sequence of float, optional
         Weights of several views.
     hard_bounds : bool
@@ -136,7 +154,8 @@ def optimize(volume, tf0, camera, *, renderer="auto", sampling=None, target=None
 
         * ``maxiter`` (50): most iterations;
         * ``gtol`` (1e-6): stop when the max-norm of the projected gradient is below ``gtol·s``;
-        * ``ftol`` (1e-9): stop when a steepest-descent step lowers the energy by less than
+        * ``ftol`` (1e-9 on a float64 backend, 1e-7 on a float32 one, whose energy is rounded
+          at ~1e-7 relative): stop when a steepest-descent step lowers the energy by less than
           ``ftol·max(|E|, s)``;
         * ``disp`` (False): a tqdm progress bar when True;
         * ``step`` (0.05): max-norm of the first trial move in ``θ``;
@@ -156,7 +175,7 @@ def optimize(volume, tf0, camera, *, renderer="auto", sampling=None, target=None
         Fields of :class:`vdtf.Sampling`: ``bins``, ``slices``, ``tolerance``,
         ``integration``, ``substeps``, ``interpolation``, ``opacity_unit``,
         ``skip_threshold``, ``histogram_method`` (the histogram pass: ``method`` here is the
-        optimizer), ``region``.
+        optimizer).
 
     Returns
     -------
@@ -236,7 +255,9 @@ def optimize(volume, tf0, camera, *, renderer="auto", sampling=None, target=None
     with Objective(volume, tf0, camera, renderer=renderer, sampling=sampling, target=target,
                    importance=importance, weights=weights, bounds=bounds,
                    fd_step=opts["fd_step"], visibility_target=visibility_target, fit=fit,
-                   context=context, view_weights=view_weights, **sampling_options) as obj:
+                   context=context, view_weights=view_weights,
+                   visibility_energy=visibility_energy, region=region,
+                   **sampling_options) as obj:
         return _run(obj, method, name, own, scipy_method, gradient, callback, opts,
                     user_options, hard_bounds)
 
@@ -244,6 +265,9 @@ def optimize(volume, tf0, camera, *, renderer="auto", sampling=None, target=None
 def _run(obj, method, name, own, scipy_method, gradient, callback, opts, user_options,
          hard_bounds):
     """The optimization of :func:`optimize` on a built objective."""
+    if opts["ftol"] is None:
+        exact = np.dtype(getattr(obj.backend, "dtype", np.float32)) == np.float64
+        opts = dict(opts, ftol=FTOL_FLOAT64 if exact else FTOL_FLOAT32)
     prob = Problem(obj, hard_bounds=hard_bounds, log_amplitudes=own and opts["log_amplitudes"])
     bar = progress(opts["disp"], opts["maxiter"], f"vdtf.optimize[{method}]")
     run = Run(prob, gradient, callback, bar)

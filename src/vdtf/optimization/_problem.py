@@ -146,6 +146,7 @@ class Run:
         self.njev = 0
         self.cache = {}
         self.last_x = None
+        self.constraints = None        # the descent methods' FloorConstraints
 
     def energy(self, x, grad=True):
         """The :class:`Point` at ``x`` (with its gradient when ``grad``)."""
@@ -163,12 +164,14 @@ class Run:
         self.cache[key] = p
         return p
 
-    def record(self, it, p, pg, step, restart=False):
+    def record(self, it, p, pg, step, restart=False, active=None):
         e = p.energy
         entry = {"iteration": int(it), "energy": float(e.total), "terms": dict(e.terms),
                  "grad_norm": float(np.linalg.norm(pg)) if pg is not None else float("nan"),
                  "step": float(step), "nfev": self.obj.nfev, "passes": self.obj.passes,
                  "time": time.perf_counter() - self.t0, "restart": bool(restart)}
+        if active is not None:
+            entry["active"] = list(active)
         if e.shares is not None:
             entry["shares"] = e.shares.copy()
         self.history.append(entry)
