@@ -319,6 +319,52 @@ def test_a_drag_in_the_browser_sets_the_region(editor):
     assert editor.region is None and "region not applied" in editor.status.value
 
 
+def test_optimize_for_the_dragged_region(editor):
+    # no region: the button is off, and asking anyway says what to do
+    assert editor.optimize_region_button.disabled
+    with pytest.raises(ValueError, match="drag a rectangle"):
+        editor.optimize_region()
+    assert "drag a region" in editor.status.value
+    # a drag turns it on; the run measures the region's rays only: the shares it aims at and
+    # reports are the region's, which the whole image's differ from
+    editor.image_widget.region = [0, 0, 16, 32]
+    assert not editor.optimize_region_button.disabled
+    editor.fit.value = "amplitudes"
+    editor.maxiter.value = 10
+    box = (0, 0, 16, 32)
+    res = editor.optimize_region(visibility_target=[0.5, 0.5])
+    assert res.histogram.info["region"] == box
+    region_vh = vdtf.reference.visibility_histogram(editor.volume, res.tf, editor.camera,
+                                                    bins=32, slices=24, region=box)
+    np.testing.assert_allclose(res.shares, region_vh.component_shares(res.tf), rtol=1e-9)
+    assert np.max(np.abs(res.shares - 0.5)) < 0.05, res.shares
+    whole = vdtf.reference.visibility_histogram(editor.volume, res.tf, editor.camera, bins=32,
+                                                slices=24).component_shares(res.tf)
+    assert np.max(np.abs(whole - res.shares)) > 1e-3
+    assert "for the region" in editor.status.value
+    assert not editor.optimize_region_button.disabled       # back on after the run
+    # a click clears the region and turns the button off
+    editor.image_widget.region = []
+    assert editor.optimize_region_button.disabled
+
+
+def test_model_optimize_region(vol):
+    from vdtf.widgets.model import EditorModel
+
+    m = EditorModel(vol, tf=tf0(), renderer="reference", **KW)
+    try:
+        with pytest.raises(ValueError, match="no region to optimize for"):
+            m.optimize_region()
+        m.region = (16, 0, 32, 32)
+        res = m.optimize_region(options={"maxiter": 3}, fit="amplitudes")
+        assert res.histogram.info["region"] == (16, 0, 32, 32)
+        assert m.tf == res.tf                         # the result became the TF
+        with pytest.raises(TypeError, match="own region"):
+            m.optimize_region(region=(0, 0, 4, 4))
+    finally:
+        m.close()
+
+
 @pytest.mark.parametrize("region, exc, match", [
     ((0, 0, 40, 5), ValueError, r"region \(x0, y0, x1, y1\) = \(0, 0, 40, 5\) must satisfy"),
     ((5, 5, 5, 9), ValueError, "not empty"),

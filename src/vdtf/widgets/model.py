@@ -492,6 +492,28 @@ class EditorModel(_Model):
 
         return self._design(optimize, **kwargs)
 
+    def optimize_region(self, **kwargs):
+        """Run :func:`vdtf.optimize` for the screen region: the visibility, the shares, the
+        context and any ``visibility_target`` are measured on :attr:`region`'s rays only
+        (``optimize(..., region=self.region)``); otherwise as :meth:`optimize`.
+
+        Returns
+        -------
+        OptimizeResult
+
+        Raises
+        ------
+        ValueError
+            Without a region (drag one on the image, or set :attr:`region`).
+        """
+        if self._region is None:
+            raise ValueError("no region to optimize for: drag a rectangle on the image (or set "
+                             "region=) first")
+        if "region" in kwargs:
+            raise TypeError("optimize_region() takes the model's own region; call "
+                            "optimize(region=...) for another one")
+        return self.optimize(region=self._region, **kwargs)
+
     def explore(self, parameter, direction=+1, **kwargs):
         """Run :func:`vdtf.explore` on one parameter and make its result the TF (``O`` stays).
 

@@ -282,6 +282,9 @@ class TransferFunctionEditor(_Lifetime):
     maxiter : ipywidgets.BoundedIntText
         Most iterations of one "Optimize".
     add_button, optimize_button, reset_button : ipywidgets.Button
+    optimize_region_button : ipywidgets.Button
+        "Optimize for region": enabled while a region is set (after a drag); runs
+        :meth:`optimize_region`.
     progress : ipywidgets.IntProgress
         Iterations of the running optimization.
     image_widget : RegionImage or ipywidgets.Image
@@ -421,6 +424,11 @@ class TransferFunctionEditor(_Lifetime):
                                         icon="magic", tooltip="fit the TF so that the important "
                                                               "values become visible (paper §4)")
         self.optimize_button.on_click(lambda _b: self._from_button(self.optimize))
+        self.optimize_region_button = w.Button(
+            description="Optimize for region", icon="crop", disabled=True,
+            tooltip="fit the TF for the dragged region: its visibility and shares only")
+        self.optimize_region_button.on_click(lambda _b: self._from_button(self.optimize_region))
+        self.optimize_region_button.add_class("vdtf-optimize-region")
         self.progress = w.IntProgress(value=0, min=0, max=20, description="progress")
         self.progress.add_class("vdtf-progress")
         self.optimize_button.add_class("vdtf-optimize")
@@ -435,7 +443,8 @@ class TransferFunctionEditor(_Lifetime):
         opt_box = w.VBox([w.HTML("<b>Optimize</b> (E = β1·E_S + β2·E_V + β3·E_C, paper eq. 8)"),
                           w.HBox(list(self.betas[:2])), w.HBox([self.betas[2], self.method]),
                           w.HBox([self.fit, self.maxiter]),
-                          w.HBox([self.optimize_button, self.progress])])
+                          w.HBox([self.optimize_button, self.optimize_region_button]),
+                          self.progress])
         tf_box = w.VBox([w.HTML("<b>Gaussians</b> (mean, width σ, peak opacity; −/+ explore "
                                 "one parameter, paper §4.3)"), self._rows,
                          w.HBox([self.add_button, self.reset_button])])
@@ -688,14 +697,21 @@ class TransferFunctionEditor(_Lifetime):
         except (TypeError, ValueError) as exc:
             self._message(f"region not applied: {exc}", error=True)
             return
+        finally:
+            self._sync_region_button()
         try:
             self.update_region()
         except (TypeError, ValueError, RuntimeError) as exc:
             # a browser event has no caller to raise to: say it where the user looks
             self._message(f"region VH failed: {exc}", error=True)
 
+    def _sync_region_button(self):
+        """"Optimize for region" is there once a region is."""
+        self.optimize_region_button.disabled = self.model.region is None
+
     def _show_region(self):
         """Move the drawn frame to :attr:`region` (without the event that a drag sends)."""
+        self._sync_region_button()
         if RegionImage is None or not isinstance(self.image_widget, RegionImage):
             return
         r = self.model.region
@@ -776,6 +792,7 @@ class TransferFunctionEditor(_Lifetime):
         self.progress.value = 0
         self.progress.bar_style = "info"
         self.optimize_button.disabled = True
+        self.optimize_region_button.disabled = True
 
         def callback(res):
             self.progress.value = min(int(res.nit), maxiter)
@@ -791,6 +808,7 @@ class TransferFunctionEditor(_Lifetime):
             raise
         finally:
             self.optimize_button.disabled = False
+            self._sync_region_button()
         self.progress.value = maxiter
         self.progress.bar_style = "success"
         e0 = res.history[0]["energy"] if res.history else float("nan")
@@ -800,10 +818,27 @@ class TransferFunctionEditor(_Lifetime):
         if kwargs.get("visibility_target") is not None and res.shares is not None:
             aim = " shares " + ", ".join(f"{v:.0%}" for v in res.shares) + ";"
         fit = kwargs["fit"] if isinstance(kwargs["fit"], str) else "mask"
+        if kwargs.get("region") is not None:
+            fit += ", for the region"
         self._message(f"optimized ({res.method}, fit {fit}): E {e0:.5g} → "
                       f"{res.fun:.5g} in {res.nit} iterations;{aim} {res.message}",
                       keep_latency=True)
         return res
+
+    def optimize_region(self, **kwargs):
+        """Run :meth:`optimize` for the dragged region (the button "Optimize for region"):
+        the visibility, the shares and the target shares are those of :attr:`region`'s rays.
+
+        Raises
+        ------
+        ValueError
+            Without a region (the status line says so too).
+        """
+        if self.model.region is None:
+            self._message("drag a region on the image first: there is none to optimize for",
+                          error=True)
+            raise ValueError("no region to optimize for: drag a rectangle on the image first")
+        return self.optimize(region=self.model.region, **kwargs)
 
     def explore(self, parameter, direction=+1, **kwargs):
         """Run :func:`vdtf.explore` on one parameter (name like ``"amplitude[1]"`` or index).
