@@ -371,6 +371,28 @@ def _camera(args):
                         size=args.size)
 
 
+def _best_camera(args, be, vol, tf, cam):
+    """``cam``, or with ``--best-view N`` the best of ``N`` sphere views
+    (:func:`vdtf.best_views` on the command line's backend and sampling) and a line saying
+    which."""
+    n = getattr(args, "best_view", None)
+    if not n:
+        return cam, None
+    from .camera import Camera
+    from .views import best_views
+
+    candidates = Camera.sphere(n, projection=args.projection, fov=args.fov, size=args.size)
+    try:
+        ranking = best_views(vol, tf, candidates, renderer=be.renderer, sampling=be.sampling,
+                             visibility_target=getattr(args, "visibility_target", None))
+    except (TypeError, ValueError) as exc:
+        raise _Error(f"--best-view: {exc}") from None
+    best = ranking.best
+    line = (f"best view of {n} ({ranking.criterion} {ranking.scores[0]:.4g}): azimuth "
+            f"{best.azimuth:.1f}, elevation {best.elevation:.1f}")
+    return best, line
+
+
 def _volume(args):
     return load_volume(args.volume, shape=args.shape, dtype=args.dtype, spacing=args.spacing,
                        value_range=args.value_range, scalars=args.scalars)
@@ -519,6 +541,7 @@ def _cmd_optimize(args):
     cam = _camera(args)
     with _Backend(args.renderer, args.quiet, _sampling(args),
                   _sampling(args, "image")) as be:
+        cam, view_line = _best_camera(args, be, vol, tf, cam)
         vh0 = be.histogram(vol, tf, cam)
         res, dt = _run_optimize(args, be, vol, tf, cam, "optimize")
         img = None
@@ -532,6 +555,8 @@ def _cmd_optimize(args):
              f"sampling: {_plan_text(dict(res.sampling.as_dict(), error_estimate=res.error_estimate, tolerance=None))}",
              f"share of the visibility per Gaussian before: {_share_text(vh0, tf)}",
              f"                                     after:  {_share_text(res.histogram, res.tf)}"]
+    if view_line:
+        lines.insert(1, view_line)
     if image_path:
         plot.save_png(img, image_path, background=args.background)
         lines.append(f"wrote {image_path}")
@@ -556,6 +581,7 @@ def _cmd_demo(args):
     cam = _camera(args)
     with _Backend(args.renderer, args.quiet, _sampling(args),
                   _sampling(args, "image")) as be:
+        cam, view_line = _best_camera(args, be, vol, tf, cam)
         t0 = time.perf_counter()
         raw0 = be.render(vol, tf, cam, colormap=args.colormap, shading=True)
         img0 = plot.Image(raw0, background=args.background)
@@ -589,8 +615,8 @@ def _cmd_demo(args):
     summary = {
         "volume": {"name": vol.name, "shape": list(vol.shape),
                    "value_range": list(vol.value_range)},
-        "camera": {"azimuth": args.azimuth, "elevation": args.elevation, "size": list(cam.size),
-                   "projection": args.projection},
+        "camera": {"azimuth": cam.azimuth, "elevation": cam.elevation, "size": list(cam.size),
+                   "projection": args.projection, "best_view_of": args.best_view},
         "renderer": be.description, "bins": args.bins, "slices": args.slices,
         "sampling": {"histogram": _plan_record(vh0.info), "image": _plan_record(raw1.info),
                      "optimize": _plan_record(dict(res.sampling.as_dict(),
@@ -608,6 +634,7 @@ def _cmd_demo(args):
          f"vdtf demo: {label} {vol.shape[::-1]} voxels, {cam.size[0]}x{cam.size[1]} pixels, "
          f"{args.bins} bins, {be.description}",
          f"  sampling:   VH {_plan_text(vh0.info)}; images {_plan_text(raw1.info)}",
+         *([f"  {view_line}"] if view_line else []),
          f"  user's TF:  {tf}",
          f"  optimized:  {res.tf}",
          f"  energy {e0:.5g} -> {res.fun:.5g} in {res.nit} iterations ({res.method}, "
@@ -882,6 +909,12 @@ def build_parser():
         g.add_argument("--target", type=_shares_arg, dest="visibility_target",
                        action=_DeprecatedTarget, metavar="S1,S2,...",
                        help="deprecated spelling of --visibility-target")
+        g.add_argument("--best-view", type=_positive_int("--best-view"), nargs="?", const=48,
+                       default=None, metavar="N", dest="best_view",
+                       help="view from the best of N cameras on a sphere (default 48) instead "
+                            "of --azimuth/--elevation: vdtf.best_views ranks them by the "
+                            "viewpoint entropy of their visibility histogram, or by the "
+                            "distance to --visibility-target")
 
     def add(name, help_text, description, func):
         p = sub.add_parser(name, help=help_text, description=textwrap.dedent(description),
