@@ -5,6 +5,7 @@ import re
 import numpy as np
 import pytest
 import pyvista as pv
+from hypothesis import given, strategies as st
 
 import vdtf
 import vdtf.volume
@@ -55,6 +56,33 @@ def test_big_endian_becomes_native_with_same_values():
     vol = Volume(arr)
     assert vol.dtype.isnative and vol.dtype == np.int16
     np.testing.assert_array_equal(vol.data, ramp(dtype=np.int16))
+
+
+def test_big_endian_float16_becomes_native_float32():
+    # float16 of either byte order: no renderer holds half floats
+    vol = Volume(ramp(dtype=">f2"))
+    assert vol.dtype == np.float32 and vol.dtype.isnative
+    np.testing.assert_array_equal(vol.data, ramp(dtype=np.float32))
+
+
+@pytest.mark.parametrize("dtype, expected", [
+    (bool, np.uint8), (np.float16, np.float32), (">f2", np.float32), (np.longdouble, np.float64),
+    (">i2", np.int16), ("<u4", np.uint32), (np.float32, np.float32), (np.int8, np.int8)])
+def test_volume_dtype_names_what_a_volume_holds(dtype, expected):
+    out = vdtf.volume.volume_dtype(dtype)
+    assert out == np.dtype(expected) and out.isnative
+    # the same conversion as the constructor's
+    assert Volume(np.ones((2, 2, 2), dtype=dtype)).dtype == out
+
+
+@pytest.mark.parametrize("dtype, what", [(np.complex64, "complex"), ("U3", "string"),
+                                         ("M8[s]", "datetime"),
+                                         pytest.param("T", "string", marks=pytest.mark.skipif(
+                                             np.lib.NumpyVersion(np.__version__) < "2.0.0",
+                                             reason="StringDType is new in numpy 2"))])
+def test_volume_dtype_refuses_non_real_dtypes(dtype, what):
+    with pytest.raises(TypeError, match=f"data must hold real numbers.*\\({what}\\)"):
+        vdtf.volume.volume_dtype(dtype)
 
 
 def test_nested_lists_are_accepted():
@@ -532,3 +560,74 @@ def test_camera_sphere_spreads_views_evenly():
         vdtf.Camera.sphere(2.5)
     with pytest.raises(ValueError, match="4096"):
         vdtf.Camera.sphere(0)
+
+
+# ---------------------------------------------------------------------- blocks (in core)
+def test_in_core_volume_is_not_lazy_and_reads_blocks_as_views():
+    arr = ramp((6, 5, 4), np.int16)
+    vol = Volume(arr)
+    assert not vol.is_lazy and vol.chunks is None
+    whole_planes = (slice(1, 3), slice(None), slice(None))
+    block = vol.read_block(whole_planes)
+    assert np.shares_memory(block, arr) and block.flags.c_contiguous   # a view when it can be
+    np.testing.assert_array_equal(block, arr[1:3])
+    part = vol.read_block((slice(0, 6), slice(1, 4), slice(2, 3)))
+    assert part.flags.c_contiguous and part.dtype == np.int16
+    np.testing.assert_array_equal(part, arr[:, 1:4, 2:3])
+
+
+def test_in_core_block_indices_are_z_slabs_under_the_byte_limit():
+    vol = Volume(np.zeros((10, 3, 4), np.float32))        # 48 bytes a plane
+    blocks = vol.block_indices(max_bytes=100)             # two planes a block
+    assert [(b[0].start, b[0].stop) for b in blocks] == [(0, 2), (2, 4), (4, 6), (6, 8), (8, 10)]
+    assert all(b[1] == slice(0, 3) and b[2] == slice(0, 4) for b in blocks)
+    assert vol.block_indices() == [(slice(0, 10), slice(0, 3), slice(0, 4))]
+
+
+def test_sampling_block_replaces_inf_like_sampling_data():
+    arr = ramp((4, 4, 4), np.float32)
+    arr[0, 0, 0], arr[3, 3, 3], arr[1, 2, 3] = np.inf, -np.inf, np.nan
+    vol = Volume(arr, value_range=(5, 50))
+    idx = (slice(0, 4), slice(0, 4), slice(0, 4))
+    block = vol.sampling_block(idx)
+    assert block[0, 0, 0] == 50 and block[3, 3, 3] == 5 and np.isnan(block[1, 2, 3])
+    np.testing.assert_array_equal(block, vol.sampling_data())
+    np.testing.assert_array_equal(vol.sampling_block(idx, np.float64),
+                                  vol.sampling_data(np.float64))
+
+
+@given(st.data())
+def test_gradient_blocks_are_the_gradient_bit_for_bit(data):
+    # a block computed from its own voxels and a one-voxel apron holds the same bits as the
+    # gradient of the whole volume: central differences inside, one-sided ones at the faces
+    shape = data.draw(st.tuples(*[st.integers(2, 7)] * 3), label="shape")
+    seed = data.draw(st.integers(0, 2**16), label="seed")
+    rng = np.random.default_rng(seed)
+    arr = rng.normal(size=shape) * 10.0 ** rng.integers(-3, 4)
+    if data.draw(st.booleans(), label="nonfinite"):
+        flat = arr.reshape(-1)
+        flat[rng.choice(flat.size, min(3, flat.size), replace=False)] = [np.nan, np.inf, -np.inf]
+    spacing = tuple(float(s) for s in rng.uniform(0.3, 3.0, 3))
+    vol = Volume(arr, spacing=spacing)
+    idx = tuple(slice(a, b) for a, b in (sorted(data.draw(st.lists(
+        st.integers(0, n), min_size=2, max_size=2, unique=True), label="bounds")) for n in shape))
+    np.testing.assert_array_equal(vol.gradient_magnitude_block(idx), vol.gradient_magnitude[idx])
+
+
+def test_gradient_block_in_slabs_is_the_gradient(monkeypatch):
+    # a block larger than the slab size is computed a few planes at a time, each with its apron
+    monkeypatch.setattr(vdtf.volume, "_CHUNK_VOXELS", 2 * 9 * 8)
+    arr = np.random.default_rng(3).random((11, 9, 8))
+    vol = Volume(arr, spacing=(1, 2, 3))
+    for idx in [(slice(0, 11), slice(0, 9), slice(0, 8)), (slice(1, 10), slice(2, 7), slice(0, 8))]:
+        np.testing.assert_array_equal(vol.gradient_magnitude_block(idx),
+                                      vol.gradient_magnitude[idx])
+
+
+def test_bad_block_index_names_the_value_and_the_shape():
+    vol = Volume(np.zeros((4, 3, 2)))
+    with pytest.raises(ValueError, match=r"tuple of 3 slices .* inside the shape \(4, 3, 2\), got "
+                                         r"\(slice\(0, 1, None\),\) \(tuple\)"):
+        vol.read_block((slice(0, 1),))
+    with pytest.raises(ValueError, match=r"got slice\(0, 3, None\) along x \(size 2\)"):
+        vol.read_block((slice(None), slice(None), slice(0, 3)))
