@@ -191,3 +191,20 @@ def test_vtk_equal_error_compares_at_equal_image_error(tmp_path, gl_context):
     with open(tmp_path / "vtk_equal_error.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert {r["who"] for r in rows} == {"vtk", "vdtf", "vdtf auto"}
+
+
+def test_large_volume_runs_every_case_at_toy_size(tmp_path, gl_context):
+    # each case in a child process; the bricked VHs equal the in-core ones (float32 rounding)
+    text = _run("large_volume.py", "--toy", "--workdir", str(tmp_path), "--output",
+                str(tmp_path))
+    assert "| incore | 48^3 uint8 |" in text and "uint8 zarr |" in text
+    assert "per brick" in text
+    with open(tmp_path / "large_volume_speed.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 and all(int(r["bricks"]) > 1 for r in rows)
+    assert all(float(r["rel_l1"]) <= 1e-5 for r in rows)
+    with open(tmp_path / "large_volume_memory.csv") as f:
+        mem = list(csv.DictReader(f))
+    zarr_row = next(r for r in mem if r["case"] == "zarr")
+    assert int(zarr_row["bricks"]) > 1 and float(zarr_row["rel_l1"]) <= 1e-5
+    assert (tmp_path / "large_volume_speed.png").stat().st_size > 1000
