@@ -151,11 +151,13 @@ def _bytes_per_voxel(volume, extra):
     return per + extra
 
 
-def brick_edge(volume, budget, *, extra=0, max_size=None, max_layers=None, resident=2):
+def brick_edge(volume, budget, *, extra=0, max_size=None, max_layers=None, resident=2,
+               max_bytes=None):
     """The brick edge (owner keys per axis, a multiple of 8) for ``volume`` under ``budget``:
     the largest whose texture, with its ghost voxels and ``extra`` bytes a voxel, takes at most
     ``budget / resident`` (so that ``resident`` bricks fit at once), within the driver's
-    ``max_size`` per axis and ``max_layers``.
+    ``max_size`` per axis and ``max_layers``, and no texture over ``max_bytes`` (the driver's
+    largest, :func:`vdtf.gl.context.max_texture_bytes`).
 
     Raises
     ------
@@ -167,6 +169,8 @@ def brick_edge(volume, budget, *, extra=0, max_size=None, max_layers=None, resid
     if resident > 1 and (MIN_BRICK_EDGE + APRON_LOW + APRON_HIGH) ** 3 * per * resident > budget:
         resident = 1  # a tiny budget: one brick at a time
     share = int(budget) // resident
+    if max_bytes is not None:
+        share = min(share, int(max_bytes))
     limit = min(v for v in (max_size, max_layers, max(volume.dims) + 8) if v is not None)
     edge = MIN_BRICK_EDGE
     need = (edge + APRON_LOW + APRON_HIGH) ** 3 * per
@@ -214,7 +218,7 @@ class BrickedTextures:
     filter_scale = (1.0, 0.0)
 
     def __init__(self, ctx, volume, *, budget, budget_source=None, layout="auto",
-                 max_size=None, max_layers=None, extra=0, reason=None):
+                 max_size=None, max_layers=None, extra=0, reason=None, max_bytes=None):
         from .textures import volume_key
 
         self.ctx = ctx
@@ -225,8 +229,9 @@ class BrickedTextures:
         self.max_layers = max_layers
         self.extra = int(extra)
         self.reason = reason
+        self.max_bytes = max_bytes
         edge = brick_edge(volume, self.budget, extra=self.extra, max_size=max_size,
-                          max_layers=max_layers)
+                          max_layers=max_layers, max_bytes=max_bytes)
         self.layout_ = brick_layout(volume.dims, edge)
         self._volume = volume
         self._resident = OrderedDict()  # brick index -> VolumeTextures
@@ -272,7 +277,7 @@ class BrickedTextures:
         return BrickedTextures(ctx, self._volume, budget=self.budget,
                                budget_source=self.budget_source, layout=self.layout,
                                max_size=self.max_size, max_layers=self.max_layers,
-                               extra=self.extra, reason=self.reason)
+                               extra=self.extra, reason=self.reason, max_bytes=self.max_bytes)
 
     def gradient_texture(self, volume):  # made per brick by brick_textures(shading=True)
         return None

@@ -353,7 +353,7 @@ class Renderer(BackendBase):
                 self.ctx, volume, budget=budget if budget is not None else 2 * volume.nbytes,
                 budget_source=source, layout=self.data_layout,
                 max_size=self.max_3d_texture_size, max_layers=self.max_array_layers,
-                extra=extra, reason=bricks)
+                extra=extra, reason=bricks, max_bytes=max_bytes)
         self.stats["uploads"] += 1
         return self._textures
 
