@@ -15,7 +15,7 @@ import numpy as np
 from .histogram import VisibilityHistogram
 
 __all__ = ["VisibilityGradient", "AdjointWeights", "adjoint_weights", "dtau_dopacity",
-           "OPACITY_CLAMP"]
+           "OPACITY_CLAMP", "ImageGradient", "image_cotangent", "colormap_matrix"]
 
 #: Largest opacity used in ``∂τ/∂A = r/(1 − A)`` (design §4): keeps the gradient finite at A = 1.
 OPACITY_CLAMP = 1.0 - 1e-6
@@ -123,3 +123,89 @@ def dtau_dopacity(opacity):
     """
     a = np.asarray(opacity, dtype=np.float64)
     return 1.0 / (1.0 - np.minimum(a, OPACITY_CLAMP))
+
+
+@dataclass
+class ImageGradient:
+    """An image and the vector-Jacobian product of ``⟨cotangent, image⟩`` (docs/design.md §4,
+    "The image's adjoint").
+
+    Attributes
+    ----------
+    image : ndarray, shape (H, W, 4)
+        The rendered image (premultiplied RGBA, composited over the background if one was
+        given), row 0 at the top: what :meth:`render` returns for the same call.
+    value : float
+        ``⟨cotangent, image⟩``.
+    opacity : ndarray, shape (N,) or (Nv, Ng)
+        ``∂value/∂A``: per bin of the opacity table.
+    colors : ndarray, shape (N, 3) or (Nv, 3)
+        ``∂value/∂C``: per bin of the colour table the passes read (over the value axis).
+    params : ndarray, shape (P,), or None
+        ``∂value/∂θ`` for the transfer function's parameters (:attr:`params`); ``None`` for a
+        table.
+    colormap : ndarray, shape (M, 3), or None
+        ``∂value/∂colormap`` where the colour map is an ``(M, 3)`` array (its entries are
+        interpolated to the bins linearly); ``None`` for a named colour map.
+    info : dict
+        The plan that ran, as a render's ``info``.
+    """
+
+    image: np.ndarray
+    value: float
+    opacity: np.ndarray
+    colors: np.ndarray
+    params: "np.ndarray | None" = None
+    colormap: "np.ndarray | None" = None
+    info: dict = field(default_factory=dict)
+
+
+def image_cotangent(cotangent, size, background=None):
+    """The cotangent of an image as the adjoint sweeps read it: per pixel (row 0 at the top,
+    flat) the colour part ``G_rgb`` ``(P, 3)`` and ``g_a = G_α − G_rgb·background``, the
+    weight of a sample's alpha once the background's ``(1 − alpha)·background`` is counted.
+
+    Parameters
+    ----------
+    cotangent : array_like, shape (H, W, 4) or (H, W, 3)
+        ``∂L/∂image``; an RGB cotangent weighs the colour only (``G_α = 0``).
+    size : (int, int)
+        The image's ``(W, H)``.
+    background : ndarray of shape (3,), optional
+
+    Raises
+    ------
+    ValueError
+        If the shape does not match the image or a value is not finite.
+    TypeError
+        If it is not an array of real numbers.
+    """
+    from .validation import real_array
+
+    w, h = size
+    g = real_array(cotangent, "cotangent", what="an (H, W, 4) or (H, W, 3) array of numbers",
+                   finite=False)
+    if g.ndim != 3 or g.shape[:2] != (h, w) or g.shape[2] not in (3, 4):
+        raise ValueError(f"cotangent must have the image's shape (H, W, 4) = ({h}, {w}, 4) "
+                         f"(or (H, W, 3) for the colour only), got {g.shape}")
+    if not np.all(np.isfinite(g)):
+        bad = int(np.count_nonzero(~np.isfinite(g)))
+        raise ValueError(f"cotangent must be finite; {bad} entries are NaN or ±inf")
+    g = g.reshape(h * w, g.shape[2]).astype(np.float64)
+    rgb = g[:, :3]
+    ga = g[:, 3].copy() if g.shape[1] == 4 else np.zeros(h * w)
+    if background is not None:
+        ga -= rgb @ np.asarray(background, dtype=np.float64)
+    return rgb, ga
+
+
+def colormap_matrix(colormap, bins):
+    """``W`` of ``colormap_table(colormap, bins) = W @ colormap`` for an ``(M, 3)`` array
+    colour map (linear interpolation between the entries' centres): ``(N, M)``. The gradient
+    of the colour map is ``W.T @`` the colour table's."""
+    from .transfer import colormap_table
+
+    m = np.asarray(colormap).shape[0]
+    eye = np.eye(m)
+    cols = [colormap_table(np.repeat(eye[:, j:j + 1], 3, axis=1), bins)[:, 0] for j in range(m)]
+    return np.stack(cols, axis=1)

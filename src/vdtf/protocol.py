@@ -50,6 +50,8 @@ class Capabilities:
         Most bins of a table (1D ``N`` or 2D ``Nv·Ng``).
     shading, filtering : bool, tuple of str
         Gradient shading of images; the image pass's interpolation choices.
+    image_gradient : bool
+        Whether the backend has the image's adjoint (:meth:`BackendBase.render_gradient`).
     piece_methods : tuple of str
         The histogram and image passes that run ``"preintegrated"`` and ``"quadratic"``
         (the others sample the slice planes only).
@@ -76,6 +78,7 @@ class Capabilities:
     shading: bool = False
     filtering: tuple = ("shader",)
     piece_methods: tuple = ("auto",)
+    image_gradient: bool = False
 
     @property
     def two_d(self) -> bool:
@@ -360,6 +363,83 @@ class BackendBase:
         img = self._render(volume, tf, camera, plan, background=background, **image_options)
         info = self._report({"renderer": self.description}, plan, report)
         return RenderedImage(img, info)
+
+    def render_gradient(self, volume, tf, camera, cotangent, *, sampling=None, colormap=None,
+                        background=None, shading=False, **options):
+        """The image and the vector-Jacobian product of ``⟨cotangent, image⟩``: how the
+        picture changes with the transfer function (docs/design.md §4, "The image's adjoint").
+
+        One forward pass (the image, as :meth:`render` with ``filtering="shader"``) and one
+        reverse sweep; no finite differences.
+
+        Parameters
+        ----------
+        volume, tf, camera, sampling, colormap, background, shading
+            As :meth:`render` (1D or 2D ``tf``; under ``slices="auto"`` the plan an image of
+            this call gets).
+        cotangent : array_like, shape (H, W, 4) or (H, W, 3)
+            ``∂L/∂image`` for the image's size; an RGB one weighs the colour only.
+        **options
+            Fields of :class:`vdtf.Sampling`.
+
+        Returns
+        -------
+        vdtf.adjoint.ImageGradient
+            ``image``, ``value`` (``⟨cotangent, image⟩``), ``opacity`` (``∂/∂A`` per bin),
+            ``colors`` (``∂/∂C`` per bin of the colour table), ``params`` (``∂/∂θ`` of the
+            transfer function's parameters, ``None`` for a table) and ``colormap``
+            (``∂/∂`` an ``(M, 3)`` colour map array, ``None`` for a name).
+
+        Raises
+        ------
+        ValueError, TypeError
+            For a cotangent of the wrong shape or with NaN/inf, and as :meth:`render`.
+        NotImplementedError
+            On a backend without the hook (``capabilities.image_gradient`` False).
+
+        Examples
+        --------
+        >>> import numpy as np, vdtf
+        >>> vol = vdtf.datasets.shells(16)
+        >>> tf = vdtf.GaussianMixture([0.5], [0.1], [0.5])
+        >>> cam = vdtf.Camera.orbit(size=(8, 8))
+        >>> r = vdtf.ReferenceRenderer()
+        >>> g = r.render_gradient(vol, tf, cam, np.ones((8, 8, 4)), slices=16, bins=32)
+        >>> g.params.shape == tf.params.shape, np.isclose(g.value, g.image.sum())
+        (True, True)
+        """
+        from .adjoint import ImageGradient, colormap_matrix
+
+        hook = getattr(self, "_render_gradient", None)
+        if hook is None:
+            raise NotImplementedError(f"{self.description} has no image adjoint "
+                                      f"(capabilities.image_gradient is False)")
+        s = self._sampling(sampling, options, "render_gradient")
+        camera = self._final_camera(camera)
+        cmap = resolve_colormap(colormap, tf)
+        image_options = dict(colormap=cmap, shading=shading, filtering="shader", method="auto")
+
+        def run(cam, plan):
+            return self._render(volume, tf, cam, plan, background=None, **image_options)
+
+        plan, report = self._plan(volume, tf, camera, s, "image", run,
+                                  render_options={"shading": bool(shading), "method": "auto"},
+                                  method="auto")
+        img, value, g_op, g_col, info = hook(volume, tf, camera, cotangent, plan,
+                                             colormap=cmap, background=background,
+                                             shading=shading)
+        self._report(info, plan, report)
+        params = None
+        jac = getattr(tf, "jacobian", None)
+        if jac is not None:
+            bins = plan.bins_for(tf)
+            j = np.asarray(jac(bins), dtype=np.float64)
+            params = np.tensordot(np.asarray(g_op), j, axes=g_op.ndim)
+        grad_cmap = None
+        if isinstance(cmap, (np.ndarray, list, tuple)):
+            grad_cmap = colormap_matrix(cmap, g_col.shape[0]).T @ g_col
+        return ImageGradient(np.asarray(img), float(value), np.asarray(g_op), np.asarray(g_col),
+                             params, grad_cmap, info)
 
     def transmittance(self, volume, tf, camera, *, sampling=None, **options):
         """Only sample, classify and composite: the final transmittance per pixel ``(H, W)``

@@ -9,6 +9,7 @@ from ..sampling import check_skip_threshold
 from ..validation import FILTERINGS, INTEGRATIONS, check_choice, check_filtering
 from .adjoint import visibility_gradient
 from .forward import DESCRIPTION, render, transmittance, visibility_histogram
+from .image_adjoint import render_gradient
 from .twod import render_2d, visibility_gradient_2d, visibility_histogram_2d
 from .voxels import memory_budget
 
@@ -102,7 +103,7 @@ class ReferenceRenderer(BackendBase):
                                 integrations=INTEGRATIONS, integrations_2d=("sampled",),
                                 region=True, gradient=True, auto_slices=True,
                                 precision="float64", shading=True, filtering=_FILTERINGS,
-                                piece_methods=REFERENCE_METHODS)
+                                piece_methods=REFERENCE_METHODS, image_gradient=True)
 
     def __init__(self, size=None, *, memory_budget=None):
         from ..camera import Camera
@@ -174,6 +175,16 @@ class ReferenceRenderer(BackendBase):
         return fn(volume, tf, camera, colormap=colormap, background=background,
                   shading=shading, min_transmittance=s.min_transmittance,
                   **self._fields(s, tf, region=False))
+
+    @_within_budget
+    def _render_gradient(self, volume, tf, camera, cotangent, s, *, colormap, background,
+                         shading):
+        self._check_alive()
+        kw = self._fields(s, tf, region=False)
+        kw.pop("region", None)
+        return render_gradient(volume, tf, camera, cotangent, colormap=colormap,
+                               background=background, shading=shading,
+                               min_transmittance=s.min_transmittance, **kw)
 
     @_within_budget
     def _transmittance(self, volume, tf, camera, s):
