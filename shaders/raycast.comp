@@ -10,6 +10,9 @@
 //              the adjoint pass
 //   ADJOINT    walk back to front, scatter dL/dtau_k * dtau_k/dA[b_k] into per-workgroup float
 //              histograms
+//   IMAGE_ADJOINT  with ADJOINT and COLOR: the image's adjoint (render_gradient): each sample's
+//              weight is g_a + G_rgb . s_k C[b_k] from the pixel's cotangent (g_cotangent)
+//              instead of the bin's w[b], and c_k s_k G_rgb goes into the colour gradient
 //   BARE       sample, classify and composite only: write the transmittance and the summed
 //              visibility (the benchmark's lower bound for a histogram pass)
 //   SHARED_HIST accumulate the histogram per workgroup in shared memory, then flush
@@ -59,6 +62,13 @@ layout(std430, binding = BINDING_GRAD) buffer Grad { float g_grad[]; };  // per-
 layout(binding = UNIT_DTAU) uniform sampler2D u_dtau;  // (bins x 1): 1 / (1 - min(A, clamp))
 #ifdef SHARED_GRAD
 shared float s_grad[BINS];
+#endif
+#ifdef IMAGE_ADJOINT
+layout(std430, binding = BINDING_COTANGENT) buffer Cotangent { vec4 g_cotangent[]; };  // (G_rgb, g_a)
+layout(std430, binding = BINDING_GCOL) buffer GradColor { float g_gcol[]; };  // 3 a bin, copies
+#ifdef SHARED_GRAD
+shared float s_gcol[3 * BINS];
+#endif
 #endif
 #endif
 #ifdef BRICKED
@@ -122,6 +132,9 @@ void main() {
 #endif
 #ifdef SHARED_GRAD
     for (uint b = lid; b < uint(BINS); b += WG_INVOCATIONS) s_grad[b] = 0.0;
+#ifdef IMAGE_ADJOINT
+    for (uint b = lid; b < uint(3 * BINS); b += WG_INVOCATIONS) s_gcol[b] = 0.0;
+#endif
 #endif
 #if (defined(HISTOGRAM) && defined(SHARED_HIST)) || defined(SHARED_GRAD)
     barrier();
@@ -196,6 +209,9 @@ void main() {
         vec2 fwd = g_sums[pix];
         float tau_front = fwd.x;
         float R = 0.0;
+#ifdef IMAGE_ADJOINT
+        vec4 cot = g_cotangent[pix];
+#endif
 #ifdef BRICKED
         if (go && u_first == 0) {
             vec2 s0 = g_carry[2 * pix].xy;
@@ -231,10 +247,39 @@ void main() {
             if (classify(r, depth_of_slice(k), b, pos)) {
             float ratio = r.ratio;
 #endif
+#ifdef IMAGE_ADJOINT
+            vec3 bin_rgb;
+            float e = sample_depth(b, ratio, bin_rgb);
+#else
             float e = optical_depth(b, ratio);
+#endif
             if (e < OPAQUE_DEPTH) tau_front -= e;
-            float t_next = exp(-max(tau_front, 0.0)) * exp(-e);
+            float t_front = exp(-max(tau_front, 0.0));
+            float t_next = t_front * exp(-e);
+#ifdef IMAGE_ADJOINT
+#if SHADING
+            float sk = shade(r, pos);
+#else
+            float sk = 1.0;
+#endif
+            float wk = cot.a + sk * dot(cot.rgb, bin_rgb);
+            vec3 gc = (t_front * alpha_of(e) * sk) * cot.rgb;
+#ifdef SHARED_GRAD
+            if (gc != vec3(0.0)) {
+                atomicAdd(s_gcol[3 * b], gc.r);
+                atomicAdd(s_gcol[3 * b + 1], gc.g);
+                atomicAdd(s_gcol[3 * b + 2], gc.b);
+            }
+#else
+            if (gc != vec3(0.0)) {
+                atomicAdd(g_gcol[3 * b], gc.r);
+                atomicAdd(g_gcol[3 * b + 1], gc.g);
+                atomicAdd(g_gcol[3 * b + 2], gc.b);
+            }
+#endif
+#else
             float wk = texelFetch(u_weights, ivec2(b, 0), 0).r;
+#endif
             float g_tau = t_next * (wk - R);
             float a = alpha_of(e);
             R = wk * a + (1.0 - a) * R;
@@ -392,7 +437,7 @@ void main() {
 #endif
 #endif
 #endif
-#ifdef COLOR
+#if defined(COLOR) && !defined(ADJOINT)
         g_image[pix] = vec4(rgb, alpha);
 #endif
 #ifdef BARE
@@ -422,8 +467,16 @@ void main() {
 #ifdef BRICKED
     // the bricks of one pass add into the same copies (u_first: the pass's first cleared them)
     for (uint b = lid; b < uint(BINS); b += WG_INVOCATIONS) g_grad[wg * uint(BINS) + b] += s_grad[b];
+#ifdef IMAGE_ADJOINT
+    for (uint b = lid; b < uint(3 * BINS); b += WG_INVOCATIONS)
+        g_gcol[wg * uint(3 * BINS) + b] += s_gcol[b];
+#endif
 #else
     for (uint b = lid; b < uint(BINS); b += WG_INVOCATIONS) g_grad[wg * uint(BINS) + b] = s_grad[b];
+#ifdef IMAGE_ADJOINT
+    for (uint b = lid; b < uint(3 * BINS); b += WG_INVOCATIONS)
+        g_gcol[wg * uint(3 * BINS) + b] = s_gcol[b];
+#endif
 #endif
 #endif
 }

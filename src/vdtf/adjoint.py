@@ -15,7 +15,7 @@ import numpy as np
 from .histogram import VisibilityHistogram
 
 __all__ = ["VisibilityGradient", "AdjointWeights", "adjoint_weights", "dtau_dopacity",
-           "OPACITY_CLAMP", "ImageGradient", "image_cotangent", "colormap_matrix"]
+           "OPACITY_CLAMP", "ImageGradient", "image_cotangent", "colormap_matrix", "colormap_vjp"]
 
 #: Largest opacity used in ``∂τ/∂A = r/(1 − A)`` (design §4): keeps the gradient finite at A = 1.
 OPACITY_CLAMP = 1.0 - 1e-6
@@ -201,11 +201,36 @@ def image_cotangent(cotangent, size, background=None):
 
 def colormap_matrix(colormap, bins):
     """``W`` of ``colormap_table(colormap, bins) = W @ colormap`` for an ``(M, 3)`` array
-    colour map (linear interpolation between the entries' centres): ``(N, M)``. The gradient
-    of the colour map is ``W.T @`` the colour table's."""
-    from .transfer import colormap_table
-
+    colour map (linear interpolation between the entries' centres, constant beyond the first
+    and last): ``(N, M)``, dense (see :func:`colormap_vjp` for the product alone)."""
     m = np.asarray(colormap).shape[0]
-    eye = np.eye(m)
-    cols = [colormap_table(np.repeat(eye[:, j:j + 1], 3, axis=1), bins)[:, 0] for j in range(m)]
-    return np.stack(cols, axis=1)
+    n = int(bins)
+    out = np.zeros((n, m))
+    j, t = _interp_weights(m, n)
+    np.add.at(out, (np.arange(n), j), 1.0 - t)
+    np.add.at(out, (np.arange(n), np.minimum(j + 1, m - 1)), t)
+    return out
+
+
+def colormap_vjp(colormap, grad_table):
+    """``W.T @ grad_table`` of :func:`colormap_matrix` without making ``W``: the gradient of an
+    ``(M, 3)`` colour map from that of its table over ``N`` bins, ``(N, 3)``."""
+    m = np.asarray(colormap).shape[0]
+    g = np.asarray(grad_table, dtype=np.float64)
+    j, t = _interp_weights(m, g.shape[0])
+    out = np.zeros((m, g.shape[1]))
+    np.add.at(out, j, (1.0 - t)[:, None] * g)
+    np.add.at(out, np.minimum(j + 1, m - 1), t[:, None] * g)
+    return out
+
+
+def _interp_weights(m, n):
+    """Entry ``j`` and weight ``t`` of entry ``j + 1`` for each of ``n`` bin centres
+    interpolated between ``m`` entries at their centres (as ``colormap_table``)."""
+    x = (np.arange(n) + 0.5) / n
+    if m == 1:
+        return np.zeros(n, dtype=np.int64), np.zeros(n)
+    s = (np.arange(m) + 0.5) / m
+    j = np.clip(np.searchsorted(s, x, side="right") - 1, 0, m - 2)
+    t = np.clip((x - s[j]) / (s[j + 1] - s[j]), 0.0, 1.0)
+    return j, t

@@ -408,7 +408,7 @@ class BackendBase:
         >>> g.params.shape == tf.params.shape, np.isclose(g.value, g.image.sum())
         (True, True)
         """
-        from .adjoint import ImageGradient, colormap_matrix
+        from .adjoint import ImageGradient, colormap_vjp
 
         hook = getattr(self, "_render_gradient", None)
         if hook is None:
@@ -437,7 +437,7 @@ class BackendBase:
             params = np.tensordot(np.asarray(g_op), j, axes=g_op.ndim)
         grad_cmap = None
         if isinstance(cmap, (np.ndarray, list, tuple)):
-            grad_cmap = colormap_matrix(cmap, g_col.shape[0]).T @ g_col
+            grad_cmap = colormap_vjp(cmap, g_col)
         return ImageGradient(np.asarray(img), float(value), np.asarray(g_op), np.asarray(g_col),
                              params, grad_cmap, info)
 

@@ -43,6 +43,8 @@ STORAGE_BINDINGS = MappingProxyType({
     "sums": 2,       # (sum of e, last k) per pixel (forward -> adjoint)
     "grad": 3,       # per-workgroup float gradient copies
     "carry": 4,      # per-pixel state carried from brick to brick (bricked passes)
+    "cotangent": 5,  # per-pixel (G_rgb, g_a) of the image's adjoint
+    "gcol": 6,       # per-workgroup float copies of the colour gradient (3 a bin)
 })
 
 #: Edge of the compute workgroup: LOCAL_SIZE x LOCAL_SIZE invocations (GLSL: ``LOCAL_SIZE``).

@@ -106,7 +106,9 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
         ``out["sums"]``: per pixel (summed finite optical depth, last sample), for the adjoint.
     adjoint : dict, optional
         ``{"w": w[b], "dtau": ∂τ/∂A}``: ``out["grad"]``, the adjoint's gradient (needs the sums
-        of a ``weights`` pass just before).
+        of a ``weights`` pass just before). With ``"cotangent"`` (per pixel ``(G_rgb, g_a)``,
+        float32 ``(H·W, 4)``, GL rows) and ``color``: the image's adjoint, ``out["grad"]`` and
+        ``out["gcol"]`` (the colour table's gradient, ``(bins, 3)``); ``w`` is then unused.
     bare : bool
         ``out["transmittance"]``: ``T`` per pixel ``(H, W)``.
     min_transmittance : float
@@ -140,14 +142,18 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
         d["HISTOGRAM"] = 1
         if bins <= SHARED_HIST_MAX_BINS:
             d["SHARED_HIST"] = 1
+    image_adjoint = adjoint is not None and adjoint.get("cotangent") is not None
     if color is not None:
         d["COLOR"] = 1
     if weights is not None:
         d["WEIGHTS"] = 1
     if adjoint is not None:
         d["ADJOINT"] = 1
-        if bins <= SHARED_GRAD_MAX_BINS:
+        # the image's adjoint keeps four floats a bin in shared memory
+        if bins * (4 if image_adjoint else 1) <= SHARED_GRAD_MAX_BINS:
             d["SHARED_GRAD"] = 1
+        if image_adjoint:
+            d["IMAGE_ADJOINT"] = 1
     if bare:
         d["BARE"] = 1
     if brick is not None:
@@ -203,8 +209,9 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
         hist.bind_to_storage_buffer(STORAGE_BINDINGS["hist"])
         prog["u_fixed_scale"].value = scale
     if color is not None:
-        img = resources.buffer("image", 16 * w * h)
-        img.bind_to_storage_buffer(STORAGE_BINDINGS["image"])
+        if not image_adjoint:
+            img = resources.buffer("image", 16 * w * h)
+            img.bind_to_storage_buffer(STORAGE_BINDINGS["image"])
         use_color_table(resources, prep, color)
     if table is not None:
         resources.table("integral_hi", table[0]).use(TEXTURE_UNITS["integral_hi"])
@@ -224,6 +231,15 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
             grad.clear()
         grad.bind_to_storage_buffer(STORAGE_BINDINGS["grad"])
         resources.table("dtau", adjoint["dtau"]).use(TEXTURE_UNITS["dtau"])
+        if image_adjoint:
+            cot = resources.buffer("cotangent", 16 * w * h)
+            if first:
+                cot.write(np.ascontiguousarray(adjoint["cotangent"], dtype=np.float32))
+            cot.bind_to_storage_buffer(STORAGE_BINDINGS["cotangent"])
+            gcol = resources.buffer("gcol", 12 * bins * copies)
+            if first:
+                gcol.clear()
+            gcol.bind_to_storage_buffer(STORAGE_BINDINGS["gcol"])
     if not plan.empty and gx > 0 and gy > 0:
         prog.run(gx, gy, 1)
     if brick is not None:
@@ -234,7 +250,7 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
         words = np.frombuffer(hist.read(size=12 * bins), dtype=np.uint32)
         out["vh"] = fixed_to_float(words) * 2.0 ** -shift if not plan.empty \
             else np.zeros(bins)
-    if color is not None:
+    if color is not None and not image_adjoint:
         rgba = np.frombuffer(img.read(size=16 * w * h), dtype=np.float32)
         out["image"] = image_from_rows(rgba, w, h, 4) if not plan.empty \
             else np.zeros((h, w, 4), np.float32)
@@ -247,4 +263,7 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
     if adjoint is not None:
         g = np.frombuffer(grad.read(size=4 * bins * copies), dtype=np.float32)
         out["grad"] = g.reshape(copies, bins).astype(np.float64).sum(axis=0)
+        if image_adjoint:
+            g = np.frombuffer(gcol.read(size=12 * bins * copies), dtype=np.float32)
+            out["gcol"] = g.reshape(copies, bins, 3).astype(np.float64).sum(axis=0)
     return out

@@ -289,7 +289,8 @@ class Renderer(BackendBase):
                             integrations_2d=("sampled",), region=True, gradient=True,
                             auto_slices=True, precision="float32",
                             max_bins=self.max_texture_size, shading=True,
-                            filtering=FILTERINGS, piece_methods=("auto", "compute"))
+                            filtering=FILTERINGS, piece_methods=("auto", "compute"),
+                            image_gradient=True)
 
     @property
     def resources(self):
@@ -639,6 +640,61 @@ class Renderer(BackendBase):
         grad = self._compute(tex, prep, defines, adjoint=adj)["grad"]
         return VisibilityGradient(hist, aw.value, grad.reshape(shape), normalized,
                                   {"visible": aw.visible, "importance_mean": aw.value})
+
+    @_current
+    def _render_gradient(self, volume, tf, camera, cotangent, s, *, colormap, background,
+                         shading):
+        """The image of the compute pass and the adjoint of ``⟨cotangent, image⟩``: a forward
+        pass that writes the image and the per-pixel sums, then a reverse sweep with each
+        sample's weight ``g_a + G_rgb·s_k·C[b_k]`` (``raycast.comp``'s ``IMAGE_ADJOINT``),
+        scattering ``∂L/∂τ_k·r_k/(1 − A[b_k])`` and ``c_k·s_k·G_rgb`` into per-workgroup float32
+        histograms of the opacity and the colour table, summed in float64 (docs/design.md §4,
+        "The image's adjoint")."""
+        from ..adjoint import image_cotangent
+        from ..transfer import colormap_table
+
+        stop = check_min_transmittance(s.min_transmittance)
+        shading = check_flag(shading, "shading")
+        bg = None if background is None else check_background(background)
+        two_d = s.is_2d(tf)
+        if two_d:
+            prep, tex, defines = self._prepare_2d(volume, tf, camera, s, region=False,
+                                                  extra=12 * shading)
+            nv, ng = prep.bins_2d
+            colours = np.repeat(colormap_table(colormap, nv)[:, None, :], ng,
+                                axis=1).reshape(nv * ng, 3)
+        else:
+            prep, tex, defines = self._prepare(volume, tf, camera, s, region=False,
+                                               extra=12 * shading)
+            colours = colormap_table(colormap, prep.bins)
+        if shading:
+            defines["SHADING"] = 1
+            tex.gradient_texture(volume)
+        w, h = prep.size
+        g_rgb, g_a = image_cotangent(cotangent, (w, h), bg)
+        cot = np.concatenate([g_rgb, g_a[:, None]], axis=1).reshape(h, w, 4)[::-1]
+        bins = prep.bins
+        t0 = time.perf_counter()
+        fwd = self._compute(tex, prep, defines, color=colours, weights=np.zeros(bins),
+                            min_transmittance=stop)
+        img = np.array(fwd["image"], dtype=np.float64)
+        if bg is not None:
+            img[..., :3] += (1.0 - img[..., 3:4]) * bg
+        adj = {"w": np.zeros(bins), "dtau": dtau_dopacity(prep.opacity),
+               "cotangent": cot.reshape(-1, 4)}
+        back = self._compute(tex, prep, defines, color=colours, adjoint=adj,
+                             min_transmittance=stop)
+        g = np.asarray(cotangent, dtype=np.float64)
+        value = float((g * img[..., :g.shape[2]]).sum())
+        info = info_record(prep, method="compute", renderer=self.description,
+                           seconds=time.perf_counter() - t0, downsampled=tex.downsampled)
+        info["bricks"] = brick_count(tex)
+        g_op, g_col = back["grad"], back["gcol"]
+        if two_d:
+            info["bins"] = prep.bins_2d
+            return (img.astype(np.float32), value, g_op.reshape(nv, ng),
+                    g_col.reshape(nv, ng, 3).sum(axis=1), info)
+        return img.astype(np.float32), value, g_op, g_col, info
 
     def _prepare_2d(self, volume, tf, camera, s, region=True, extra=0):
         """:meth:`_prepare` over the flat 2D bins ``b·Ng + c`` (TVCG 2011), with the
