@@ -267,6 +267,12 @@ def test_gpu_targets_agree_with_the_reference(renderer, shells, cam):
     (dict(context="yes"), ValueError, "context"),
     (dict(context=0.5), ValueError, "context"),
     (dict(view_weights=[1, 2]), ValueError, "one weight per view"),
+    (dict(importance=np.zeros(48)), ValueError, "importance is zero in every one of the 48"),
+    (dict(visibility_energy="linear"), ValueError, "visibility_energy must be one of"),
+    (dict(importance=np.linspace(-1, 1, 48)), ValueError, "importance >= 0"),
+    (dict(importance=np.linspace(-1, 1, 48), visibility_energy="kl"), ValueError, ">= 0"),
+    (dict(visibility_target=[1, 1, 1], visibility_energy="log"), ValueError,
+     "cannot be combined with a visibility_target"),
 ])
 def test_bad_design_input(shells, cam, kwargs, exc, words):
     with pytest.raises(exc, match=words):
@@ -284,3 +290,185 @@ def test_bad_cameras(shells, cam):
         vdtf.optimize(shells, three_bells(), 42, **REF)
     with pytest.raises(ValueError, match="held fixed"):
         vdtf.explore(shells, three_bells(), cam, parameter="mean[0]", fit="amplitudes", **REF)
+
+
+# ---- importance that reveals (the log visibility term) ------------------------------------------
+
+def _hidden_core():
+    """Three nested shells seen from outside: the core holds 3e-5 of the visibility."""
+    vol = vdtf.datasets.shells(24, radii=(0.95, 0.65, 0.35), values=(0.2, 0.5, 0.8),
+                               background=0.0)
+    tf = vdtf.GaussianMixture([0.2, 0.5, 0.8], [0.04, 0.04, 0.04], [0.6, 0.6, 0.6])
+    return vol, tf, vdtf.Camera.orbit(30, 20, size=(24, 24))
+
+
+def test_importance_alone_reveals_a_hidden_core():
+    """The issue's case: importance on the core's bins, the paper's weights, no target. The
+    paper's linear E_V = -Σ I·VHn stops at once (lowering the shells costs E_S before the core
+    gains anything); -ln of the important share pulls as hard at 3e-5 as at 0.1."""
+    vol, tf, cam = _hidden_core()
+    kw = dict(bins=64, slices=48, opacity_unit=0.15, renderer="reference")
+    imp = vdtf.GaussianMixture([0.8], [0.04], [1.0])
+    res = vdtf.optimize(vol, tf, cam, importance=imp, **kw)
+    assert res.energy.visibility_energy == "log"
+    assert res.start_shares[2] < 1e-4
+    assert res.shares[2] >= 0.2, res.shares                   # the issue's target
+    # the context promise holds: the outer shell held ~100 % at the start
+    assert res.start_shares[0] >= 0.05 and res.shares[0] >= 0.01
+    paper = vdtf.optimize(vol, tf, cam, importance=imp, visibility_energy="paper", **kw)
+    assert paper.energy.visibility_energy == "paper"
+    assert paper.shares[2] < 1e-3 and paper.nit <= 10          # the local minimum
+
+
+# ---- the context floor as a constraint ---------------------------------------------------------
+
+def test_share_gradients_match_central_differences(shells, cam):
+    tf = three_bells((0.3, 0.4, 0.5))
+    box = (3, 4, 17, 15)
+    obj = energy.Objective(shells, tf, [cam, vdtf.Camera.orbit(150, -40, size=(20, 20))],
+                           region=[box, None], **REF)
+    theta = tf.params.copy()
+    theta[2] = 0.1
+    pairs = [(0, 0), (1, 2), (0, 1)]
+    got = obj.share_gradients(theta, pairs)
+
+    def share(t, v, j):
+        kw = dict(KW, region=box) if v == 0 else KW
+        return vdtf.reference.visibility_histogram(shells, tf.with_params(t), obj.cameras[v],
+                                                   **kw).component_shares(tf.with_params(t))[j]
+
+    for row, (v, j) in enumerate(pairs):
+        fd = np.zeros(theta.size)
+        for i in range(theta.size):
+            d = np.zeros(theta.size)
+            d[i] = 1e-6
+            fd[i] = (share(theta + d, v, j) - share(theta - d, v, j)) / 2e-6
+        np.testing.assert_allclose(got[row], fd, atol=1e-6 * np.max(np.abs(fd)))
+
+
+def test_the_floor_is_held_as_a_constraint(shells):
+    """Importance on the brightest bell: the two others come down to the floor (2 %) and are
+    held there by the projection on their tangent, instead of zig-zagging across the
+    penalty's kink (measured: 6 iterations against 50 with the penalty alone)."""
+    tf = three_bells((0.3, 0.3, 0.6))
+    cam = vdtf.Camera.orbit(30, 20, size=(24, 24))
+    imp = vdtf.GaussianMixture([0.8], [0.05], [1.0])
+    res = vdtf.optimize(shells, tf, cam, importance=imp, **REF)
+    kept = res.start_shares >= 0.05
+    assert kept.sum() == 3
+    assert res.nit <= 15 and res.passes <= 120, (res.nit, res.passes)
+    assert np.all(res.shares[:2] >= 0.02 * 0.9) and np.all(res.shares[:2] <= 0.025)
+    assert res.shares[2] >= 1.5 * res.start_shares[2]
+    assert res.history[-1]["active"] == [(0, 0), (0, 1)]      # the two held bells
+    bare = vdtf.optimize(shells, tf, cam, importance=imp, options={"active_set": False}, **REF)
+    assert "active" not in bare.history[-1] or bare.history[-1]["active"] == []
+    assert bare.nit > res.nit and bare.passes > res.passes
+    # with β3 = 0 the floor is off, as its penalty is
+    off = vdtf.optimize(shells, tf, cam, importance=imp, weights=(0.5, 0.5, 0.0),
+                        options={"maxiter": 5}, **REF)
+    assert all(not h.get("active") for h in off.history)
+
+
+# ---- design for a region ----------------------------------------------------------------------
+
+def test_the_energy_of_a_region_is_measured_on_its_rays(shells, cam):
+    tf = three_bells((0.4, 0.5, 0.6))
+    box = (2, 3, 12, 17)
+    mask = np.zeros((20, 20), bool)
+    mask[5:15, 8:20] = True
+    mask[0, 0] = True
+    imp = np.linspace(0.0, 1.0, KW["bins"])
+    for region in (box, mask):
+        vh = vdtf.reference.visibility_histogram(shells, tf, cam, region=region, **KW)
+        e = energy.evaluate(shells, tf, cam, region=region, importance=imp,
+                            visibility_energy="paper", **REF)
+        assert e.terms["V"] == pytest.approx(-(imp @ vh.normalized()), rel=1e-12)
+        np.testing.assert_allclose(e.shares, vh.component_shares(tf), rtol=1e-12)
+        assert e.histogram.info["region"] == vh.info["region"]
+        # the same through sampling=
+        e2 = energy.evaluate(shells, tf, cam, sampling=vdtf.Sampling(region=region),
+                             importance=imp, visibility_energy="paper", **REF)
+        assert e2.total == e.total
+    whole = energy.evaluate(shells, tf, cam, importance=imp, visibility_energy="paper", **REF)
+    assert abs(whole.terms["V"] - e.terms["V"]) > 1e-3
+
+
+@pytest.mark.parametrize("kind", ["log", "target", "context"])
+def test_region_gradients_are_exact(shells, cam, kind):
+    tf = three_bells()
+    theta = tf.params.copy()
+    theta[2], theta[5] = 0.05, 0.3
+    kw = dict(REF, region=(4, 2, 18, 16))
+    if kind == "target":
+        kw["visibility_target"] = [0.2, 0.3, 0.5]
+    else:
+        kw["importance"] = vdtf.GaussianMixture([0.8], [0.05], [1.0])
+    if kind == "context":
+        theta[2] = 5e-4
+    obj = energy.Objective(shells, tf, cam, **kw)
+    e = obj(theta)
+    if kind == "context":
+        assert e.info["context"]["penalty"] > 0
+    fd = central_differences(obj, theta)
+    np.testing.assert_allclose(e.grad, fd, atol=1e-5 * np.max(np.abs(fd)))
+
+
+def test_regions_per_view(shells, cam):
+    tf = three_bells((0.4, 0.5, 0.6))
+    other = vdtf.Camera.orbit(200, -60, size=(20, 20))
+    box = (0, 0, 10, 20)
+    kw = dict(REF, visibility_target=[0.2, 0.3, 0.5])
+    a = energy.evaluate(shells, tf, cam, region=box, **kw)
+    b = energy.evaluate(shells, tf, other, **kw)
+    ab = energy.evaluate(shells, tf, [cam, other], region=[box, None], view_weights=[1, 3],
+                         **kw)
+    assert ab.terms["V"] == pytest.approx(0.25 * a.terms["V"] + 0.75 * b.terms["V"],
+                                          rel=1e-12)
+    np.testing.assert_allclose(ab.grad, 0.25 * a.grad + 0.75 * b.grad, rtol=1e-10, atol=1e-14)
+    assert [h.info["region"] for h in ab.histogram] == [box, None]
+    masks = np.zeros((2, 20, 20), bool)
+    masks[0, :, :10] = True
+    masks[1] = True
+    ab2 = energy.evaluate(shells, tf, [cam, other], region=masks, view_weights=[1, 3], **kw)
+    assert ab2.terms["V"] == pytest.approx(ab.terms["V"], rel=1e-12)
+    assert ab2.info["regions"][0].shape == (20, 20)
+
+
+def test_a_regions_target_is_met(shells):
+    """The target is what another design of the same bells shows in the region; the run
+    measures the region's rays only, and the whole image ends elsewhere."""
+    tf = three_bells((0.6, 0.6, 0.6))
+    cam = vdtf.Camera.orbit(30, 20, size=(24, 24))
+    box = (8, 8, 16, 16)                                # the middle: rays through every shell
+    design = three_bells((0.05, 0.2, 0.9))
+    target = vdtf.reference.visibility_histogram(shells, design, cam, region=box,
+                                                 **KW).component_shares(design)
+    res = vdtf.optimize(shells, tf, cam, region=box, visibility_target=target,
+                        fit="amplitudes", options={"maxiter": 30}, **REF)
+    got = vdtf.reference.visibility_histogram(shells, res.tf, cam, region=box,
+                                              **KW).component_shares(res.tf)
+    np.testing.assert_allclose(res.shares, got, rtol=1e-10)
+    assert np.max(np.abs(got - target)) < 0.05, (got, target)
+    whole = vdtf.reference.visibility_histogram(shells, res.tf, cam, **KW).component_shares(res.tf)
+    assert np.max(np.abs(whole - got)) > 0.01
+    ex = vdtf.explore(shells, tf, cam, region=box, visibility_target=target,
+                      parameter="amplitude[0]", direction=-1, **REF)
+    assert ex.histogram.info["region"] == box and ex.fun < ex.energies[0]
+
+
+@pytest.mark.parametrize("region, exc, words", [
+    ((0, 0, 21, 5), ValueError, r"region.*must satisfy 0 <= x0 < x1 <= 20"),
+    ((5, 5, 5, 9), ValueError, "not empty"),
+    (np.zeros((20, 20), bool), ValueError, "region mask is empty"),
+    (np.ones((8, 8), bool), ValueError, r"shape \(20, 20\)"),
+    ((1, 2, 3), TypeError, "region"),
+    ([(0, 0, 4, 4), (0, 0, 4, 4), None], ValueError, r"one per view \(2 views\), got 3"),
+    ([(0, 0, 4, 4), (0, 0, 40, 4)], ValueError, r"region\[1\] \(for camera 1, a 20x20 image\)"),
+    ([None, np.ones((3, 3), bool)], ValueError, r"region\[1\].*shape \(20, 20\)"),
+])
+def test_bad_regions_name_the_region(shells, cam, region, exc, words):
+    cams = [cam, vdtf.Camera.orbit(100, 10, size=(20, 20))]
+    with pytest.raises(exc, match=words):
+        energy.evaluate(shells, three_bells(), cams, region=region, **REF)
+    with pytest.raises(exc, match=words):
+        vdtf.optimize(shells, three_bells(), cams, region=region, **REF)

@@ -65,6 +65,7 @@ def descent(run, x0, method, opts):
         return 1.0 / (1.0 / (s * s) + stiff * out)
 
     cons = FloorConstraints(prob)
+    cons.enabled = cons.enabled and opts.get("active_set", True)
     run.constraints = cons
 
     def tangent(e, x, pg, s):
@@ -81,7 +82,7 @@ def descent(run, x0, method, opts):
     pg = projected_gradient(x, e.grad, lo, hi)
     s = scales(e)
     tg, dm, active = tangent(e, x, pg, s)
-    run.record(0, e, pg, 0.0, restart=True, active=active)
+    run.record(0, e, tg, 0.0, restart=True, active=active)
     d_prev = pg_prev = z_prev = None
     gamma_prev = slope_prev = None
     force_restart = True
@@ -114,12 +115,12 @@ def descent(run, x0, method, opts):
         else:
             gamma = gamma_prev * slope_prev / slope
         gamma = min(gamma, 1.0 / dmax)
-        ls = line_search(run, x, e, d, gamma, opts, strong=cg)
+        ls = line_search(run, x, e, d, gamma, opts, strong=cg, path=cons.path(x, d))
         if ls is None and not restarted:
             d, restarted = -z, True
             slope = float(pg @ d)
             ls = line_search(run, x, e, d, opts["step"] / float(np.max(np.abs(d / s))), opts,
-                              strong=cg)
+                              strong=cg, path=cons.path(x, d))
         if ls is None:
             nit = k - 1
             status = 3
@@ -139,7 +140,7 @@ def descent(run, x0, method, opts):
         s = scales(e)
         active_prev = active
         tg, dm, active = tangent(e, x, pg, s)
-        run.record(k, e, pg, step, restart=restarted, active=active)
+        run.record(k, e, tg, step, restart=restarted, active=active)
         if run.notify(k, e):
             return x, e, nit, 99, "Stopped by the callback (it raised StopIteration)."
         if np.max(np.abs(s * tg), initial=0.0) <= gtol:

@@ -14,7 +14,7 @@ C1 = 1e-4            # Armijo constant
 MAX_EXPAND = 8       # line-search expansions
 
 
-def line_search(run, x, e, d, gamma, opts, strong):
+def line_search(run, x, e, d, gamma, opts, strong, path=None):
     """Line search along the projected path ``γ ↦ P(x + γ·d)``.
 
     With adjoint gradients (every trial point has its gradient): the strong Wolfe conditions
@@ -25,12 +25,31 @@ def line_search(run, x, e, d, gamma, opts, strong):
     ``φ'(γ) = g(x_γ)·d_γ``, leaves out the components that the projection holds at an edge of
     the domain.
 
+    ``path`` (a :class:`~vdtf.optimization._constraints.FloorPath`) replaces the path by one
+    that also keeps the linearized context floor: ``path.point(γ)`` and its direction
+    ``path.direction(γ)``.
+
     Returns ``(x_new, e_new, gamma)`` or ``None`` when no decrease was found.
     """
+    if path is None:
+        path = _BoxPath(run.problem, x, d)
     if run.gradient == "adjoint":
         c2 = opts["c2"] if opts["c2"] is not None else (0.1 if strong else 0.9)
-        return wolfe(run, x, e, d, gamma, opts, c2)
-    return backtrack(run, x, e, d, gamma, opts)
+        return wolfe(run, x, e, d, gamma, opts, c2, path)
+    return backtrack(run, x, e, d, gamma, opts, path)
+
+
+class _BoxPath:
+    """``γ ↦ P(x + γ·d)``: the box's projection alone."""
+
+    def __init__(self, problem, x, d):
+        self.problem, self.x, self.d = problem, x, d
+
+    def point(self, t):
+        return self.problem.project(self.x + t * self.d)
+
+    def direction(self, t):
+        return self.d
 
 
 def path_slope(prob, xt, et, d):
@@ -54,8 +73,9 @@ def cubic_min(a, fa, da, b, fb, db):
     return float(t) if np.isfinite(t) else None
 
 
-def wolfe(run, x, e, d, gamma, opts, c2):
+def wolfe(run, x, e, d, gamma, opts, c2, path=None):
     prob = run.problem
+    path = _BoxPath(prob, x, d) if path is None else path
     g0 = e.grad
     f0 = e.total
     slope0 = float(g0 @ d)
@@ -63,7 +83,7 @@ def wolfe(run, x, e, d, gamma, opts, c2):
     best = [None]
 
     def phi(t):
-        xt = prob.project(x + t * d)
+        xt = path.point(t)
         budget[0] -= 1
         et = run.energy(xt, grad=True)
         if not finite(et):
@@ -71,7 +91,7 @@ def wolfe(run, x, e, d, gamma, opts, c2):
         armijo = et.total <= f0 + C1 * float(g0 @ (xt - x))
         if armijo and np.any(xt != x) and (best[0] is None or et.total < best[0][1].total):
             best[0] = (xt, et, t)
-        return xt, et, et.total, path_slope(prob, xt, et, d), armijo
+        return xt, et, et.total, path_slope(prob, xt, et, path.direction(t)), armijo
 
     def done():
         return best[0]
@@ -115,19 +135,20 @@ def wolfe(run, x, e, d, gamma, opts, c2):
         t_new = cubic_min(a_prev, f_prev, d_prev, t, ft, dt)
         if t_new is None or not (1.5 * t <= t_new <= 4.0 * t):
             t_new = 4.0 * t if t_new is None or t_new > 4.0 * t else 1.5 * t
-        if np.array_equal(prob.project(x + t_new * d), xt):     # the path is blocked
+        if np.array_equal(path.point(t_new), xt):     # the path is blocked
             return done()
         a_prev, f_prev, d_prev = t, ft, dt
         t = t_new
     return done()
 
 
-def backtrack(run, x, e, d, gamma, opts):
+def backtrack(run, x, e, d, gamma, opts, path=None):
     prob = run.problem
+    path = _BoxPath(prob, x, d) if path is None else path
     g = e.grad
     best = None
     for _ in range(opts["maxls"]):
-        xt = prob.project(x + gamma * d)
+        xt = path.point(gamma)
         s = xt - x
         if not np.any(s != 0.0):
             return None
@@ -146,7 +167,7 @@ def backtrack(run, x, e, d, gamma, opts):
         return None
     for _ in range(MAX_EXPAND):             # the first acceptable step may be far too short
         xt, et, gamma = best
-        xn = prob.project(x + 2.0 * gamma * d)
+        xn = path.point(2.0 * gamma)
         if np.array_equal(xn, xt):
             break
         en = run.energy(xn, grad=False)

@@ -31,6 +31,7 @@ DEFAULT_OPTIONS = {
     "log_amplitudes": True,
     "c2": None,
     "fd_step": None,
+    "active_set": True,
 }
 
 #: ``ftol`` by the backend's precision (``options["ftol"] = None``, the default): a decrease
@@ -39,7 +40,7 @@ FTOL_FLOAT64 = 1e-9
 FTOL_FLOAT32 = 1e-7
 
 #: Options that only ``"sd"`` and ``"cg"`` understand.
-OWN_ONLY = ("step", "restart", "maxls", "scaling", "log_amplitudes", "c2")
+OWN_ONLY = ("step", "restart", "maxls", "scaling", "log_amplitudes", "c2", "active_set")
 
 
 def check_options(options, own):
@@ -62,7 +63,7 @@ def check_options(options, own):
                                  "threshold)", gt=0.0, le=1.0)
     opts["c2"] = check_real(opts["c2"], "options['c2'] (the curvature constant of the Wolfe "
                             "conditions)", gt=C1, lt=1.0, allow_none=True)
-    for key in ("scaling", "log_amplitudes", "disp"):
+    for key in ("scaling", "log_amplitudes", "disp", "active_set"):
         opts[key] = check_flag(opts[key], f"options[{key!r}]")
     opts["maxls"] = check_int(opts["maxls"], "options['maxls']", minimum=1)
     return opts, unknown
@@ -166,6 +167,9 @@ def optimize(volume, tf0, camera, *, renderer="auto", sampling=None, target=None
         * ``scaling`` (True): diagonal preconditioning in the parameters' natural units;
         * ``log_amplitudes`` (True): move a mixture's peaks as ``ln a`` (scale-free: hidden
           features need peaks 100× smaller; see :mod:`vdtf.optimization`);
+        * ``active_set`` (True): treat the context floor as a constraint (the tangent
+          gradient of the shares held at the floor, :mod:`vdtf.optimization._constraints`);
+          False leaves it to the penalty E_K alone;
         * ``fd_step``: relative step of ``gradient="fd"`` (:meth:`vdtf.energy.Objective.fd_steps`).
 
         Unknown keys warn (:class:`scipy.optimize.OptimizeWarning`). For scipy methods
