@@ -342,3 +342,34 @@ def test_the_scaling_benchmark_runs(tmp_path):
         rows = list(csv.DictReader(fh))
     assert [r["workers"] for r in rows] == ["1", "2"]
     assert (tmp_path / "batch_scaling_overheads.csv").stat().st_size > 0
+
+
+def test_histograms_many_over_zarr_stores_read_brick_by_brick(client, renderer, tmp_path):
+    # a zarr array and an OME-Zarr image as paths: each worker opens the store itself
+    # (vdtf.read -> vdtf.chunked.open_zarr) and, under a budget smaller than the volume, runs
+    # the passes in bricks read chunk by chunk; the VHs are those of the volume in memory
+    import functools
+    import warnings
+
+    zarr = pytest.importorskip("zarr")
+    vols = phantoms()
+    z = zarr.create_array(str(tmp_path / "a.zarr"), shape=vols[0].shape, chunks=(8, 8, 8),
+                          dtype=vols[0].dtype)
+    z[:] = vols[0].data
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")      # ome-zarr's deprecations at import and write time
+        from ome_zarr.format import FormatV04
+        from ome_zarr.writer import write_image
+
+        g = zarr.open_group(str(tmp_path / "b.ome.zarr"), mode="w", zarr_format=2)
+        write_image(vols[1].data, g, axes="zyx", fmt=FormatV04(), scale_factors=())
+    paths = [str(tmp_path / "a.zarr"), str(tmp_path / "b.ome.zarr")]
+    cams = cameras(2)
+    small = functools.partial(vdtf.Renderer, memory_budget=vols[0].nbytes // 2)
+    out = batch.histograms_many(paths, TF0, cams, client=client, renderer=small,
+                                progress=False, bins=32, slices=16)
+    assert not out.errors and len(out.rows) == 4
+    for row in out.rows:
+        vol = vols[row["volume_index"]]
+        vh = renderer.visibility_histogram(vol, TF0, cams[row["view"]], bins=32, slices=16)
+        np.testing.assert_allclose(row["vh"], vh.normalized(), atol=1e-7)
