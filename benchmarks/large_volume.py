@@ -121,7 +121,8 @@ def case_zarr(args):
            "data_gib": vol.nbytes / 2**30, "open_s": opened, "first_s": seconds,
            "bricks": vh.info["bricks"], "budget_gib": budget / 2**30, "peak_gib": peak_gib(),
            "peak_before_gib": before}
-    if args.check:  # the same VH from the volume in memory, reference-free (GPU, one texture)
+    if args.check:  # the same VH from the volume in memory (GPU, one texture); after the
+        # peak above was taken, since it loads the whole volume
         whole = vdtf.Volume(np.asarray(vol.data))
         with vdtf.Renderer() as r2:
             want = r2.visibility_histogram(whole, tf, cam, bins=128, slices=args.slices)
@@ -223,17 +224,15 @@ def main(argv=None):
         args.speed_slices, args.splits, args.rounds, args.check = 32, [2, 3], 1, True
     if args.child:
         return child(args)
-    forward = [a for a in (argv if argv is not None else sys.argv[1:])
-               if not a.startswith("--cases")]
-    # keep the values of --cases out of the children's arguments
+    # the children get the same arguments but --cases and its values
     clean, skip = [], False
-    for a in forward:
-        if skip and not a.startswith("--"):
-            continue
-        skip = False
+    for a in (argv if argv is not None else sys.argv[1:]):
         if a == "--cases":
             skip = True
             continue
+        if skip and not a.startswith("--"):
+            continue
+        skip = False
         clean.append(a)
     args.output.mkdir(parents=True, exist_ok=True)
     rows = []
