@@ -458,10 +458,12 @@ bool owned(vec3 c) {
     return all(greaterThanEqual(k, c_own_lo)) && all(lessThan(k, c_own_hi));
 }
 
-// The depth interval of ray r through this brick's box widened by a voxel (a conservative
-// clip: owned() decides), empty (y < x) where the ray misses it.
-vec2 brick_depths(Ray r) {
-    vec3 lo = vec3(c_own_lo) - 1.5, hi = vec3(c_own_hi) + 1.0;
+// The depths where ray r is inside this brick's owned box by a margin (brick_interior()): a
+// sample there is owned without the test (classify() checks only the others).
+vec2 g_interior = vec2(1.0, -1.0);
+
+// Depth interval [z0, z1] of ray r within the box [lo, hi] (per axis), empty (y < x) if none.
+vec2 box_depths(Ray r, vec3 lo, vec3 hi) {
     float z0 = r.zlo, z1 = r.zhi;
     for (int i = 0; i < 3; ++i) {
         if (abs(r.g[i]) > 1e-30) {
@@ -474,6 +476,23 @@ vec2 brick_depths(Ray r) {
         }
     }
     return vec2(z0, z1);
+}
+
+// Sets g_interior for ray r: the positions a tenth of a voxel inside the keys' box (trilinear:
+// c in [lo, hi]; nearest: [lo − 1/2, hi − 1/2]), where every owner_key() is this brick's.
+void brick_interior(Ray r) {
+#if INTERP_LINEAR
+    vec3 lo = vec3(c_own_lo) + 0.1, hi = vec3(c_own_hi) - 0.1;
+#else
+    vec3 lo = vec3(c_own_lo) - 0.4, hi = vec3(c_own_hi) - 0.6;
+#endif
+    g_interior = box_depths(r, lo, hi);
+}
+
+// The depth interval of ray r through this brick's box widened by a voxel (a conservative
+// clip: owned() decides), empty (y < x) where the ray misses it.
+vec2 brick_depths(Ray r) {
+    return box_depths(r, vec3(c_own_lo) - 1.5, vec3(c_own_hi) + 1.0);
 }
 
 // The slices [k0, k1] that can hold this brick's samples of ray r (kr: the ray's own).
@@ -492,7 +511,7 @@ bool classify(Ray r, float z, out int bin, out vec3 c) {
     bin = 0;
     if (any(lessThan(c, vec3(0.0))) || any(greaterThan(c, vec3(c_dims - 1)))) return false;
 #ifdef BRICKED
-    if (!owned(c)) return false;
+    if ((z < g_interior.x || z > g_interior.y) && !owned(c)) return false;
 #endif
 #ifdef TF2D
     vec2 vg = interpolate_vg(c);
@@ -797,7 +816,8 @@ bool next_segment(Ray r, inout Walk w) {
 #endif
 #ifdef BRICKED
             // a segment lies in one cell: the brick of its middle's cell owns all of it
-            if (!owned(r.a + r.g * (0.5 * (w.seg0 + w.seg1)))) {
+            float zm = 0.5 * (w.seg0 + w.seg1);
+            if ((zm < g_interior.x || zm > g_interior.y) && !owned(r.a + r.g * zm)) {
                 w.carry = false;
                 continue;
             }

@@ -167,6 +167,7 @@ void main() {
 #ifdef BRICKED
         vec2 zb = brick_depths(r);
         bool touches = zb.y >= zb.x;
+        if (touches) brick_interior(r);
         go = touches || u_first != 0;
         if (go && u_first == 0) {
 #ifndef ADJOINT
