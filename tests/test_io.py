@@ -397,11 +397,13 @@ def test_the_issues_short_mhd_is_truncated_not_zeros(tmp_path):
     assert (info.value.claimed, info.value.available) == (1048576, 1000)
 
 
-@pytest.mark.parametrize("dims, words", [("-10 10 10", r"DimSize\[0\] must be in \[1, 2147483647\], got -10"),
-                                         ("0 10 10", r"DimSize\[0\] must be in \[1, 2147483647\], got 0"),
-                                         ("10 10.5 10", r"DimSize\[1\] must be a positive integer size, got '10.5'"),
-                                         ("10 10", r"DimSize must hold 3 sizes, got 2"),
-                                         ("10 10 4294967296", r"DimSize\[2\] must be in .*got 4294967296")])
+@pytest.mark.parametrize("dims, words", [
+    ("-10 10 10", r"DimSize\[0\] must be in \[1, 2147483647\], got -10"),
+    ("0 10 10", r"DimSize\[0\] must be in \[1, 2147483647\], got 0"),
+    ("10 10.5 10", r"DimSize\[1\] must be a positive integer size, got '10.5'"),
+    ("10 10", r"DimSize must hold 3 sizes, got 2"),
+    ("10 10 4294967296", r"DimSize\[2\] must be in .*got 4294967296"),   # wraps to 0 in 32 bits
+])
 def test_bad_mhd_sizes(tmp_path, dims, words):
     (tmp_path / "v.raw").write_bytes(bytes(1000))
     with pytest.raises(VolumeFileError, match=words):
@@ -469,8 +471,8 @@ def test_the_issues_huge_nifti_is_refused(tmp_path):
 
 def test_max_bytes_refuses_a_big_file_before_reading_it(tmp_path):
     np.save(tmp_path / "a.npy", DATA)                       # 840 bytes of int16
-    with pytest.raises(VolumeFileError, match=r"shape \(7, 6, 10\) of int16, 840 bytes, more "
-                                              r"than max_bytes=839"):
+    with pytest.raises(VolumeFileError, match=r"shape claims 7 × 6 × 10 values of int16, 840 "
+                                              r"bytes, more than max_bytes=839 \(839 bytes\)"):
         vdtf.read(tmp_path / "a.npy", max_bytes=839)
     check(vdtf.read(tmp_path / "a.npy", max_bytes=840), spacing=(1, 1, 1), origin=(0, 0, 0))
     DATA.astype("<i2").tofile(tmp_path / "v.raw")
@@ -629,3 +631,42 @@ def test_zarr_stores_go_to_open_zarr(tmp_path):
     with pytest.raises(ValueError, match="level=1 applies only to zarr stores"):
         vdtf.read(tmp_path / "a.npy", level=1)
     assert ".zarr" in SUPPORTED_SUFFIXES
+
+
+@pytest.mark.parametrize("chunk", [1, 3, 7, 64])
+def test_the_checks_do_not_depend_on_the_chunk_size(tmp_path, monkeypatch, chunk):
+    # the checks read files a chunk at a time (1 MiB); a token, a base64 quantum, a compressed
+    # block or a tag that spans two chunks must count once: with tiny chunks every boundary
+    # falls inside one
+    from vtkmodules.vtkIOXML import vtkXMLImageDataWriter
+
+    files = []
+    for mode, encode, compressor in (("Ascii", False, None), ("Binary", False, "ZLib"),
+                                     ("Appended", True, "LZMA"), ("Appended", False, "ZLib"),
+                                     ("Binary", False, None)):
+        w = vtkXMLImageDataWriter()
+        w.SetInputData(grid())
+        path = tmp_path / f"{mode}{encode}{compressor}.vti"
+        w.SetFileName(str(path))
+        getattr(w, f"SetDataModeTo{mode}")()
+        w.SetEncodeAppendedData(encode)
+        w.SetCompressorTypeToNone() if compressor is None else \
+            getattr(w, f"SetCompressorTypeTo{compressor}")()
+        w.SetBlockSize(64)                               # several blocks per array
+        w.Write()
+        files.append((path, ORIGIN))
+    grid().save(tmp_path / "ascii.vtk", binary=False)
+    files.append((tmp_path / "ascii.vtk", ORIGIN))
+    text = " ".join(map(str, DATA.ravel())).encode()
+    (tmp_path / "text.mha").write_bytes(META_HEADER.replace("BinaryData = True", "BinaryData = "
+                                                            "False").format("LOCAL").encode()
+                                        + text)
+    files.append((tmp_path / "text.mha", ORIGIN))
+    (tmp_path / "gz.nrrd").write_bytes(b"NRRD0004\ntype: short\ndimension: 3\nsizes: 10 6 7\n"
+                                       b"endian: little\nencoding: gzip\n\n"
+                                       + gzip.compress(DATA.astype("<i2").tobytes()))
+    files.append((tmp_path / "gz.nrrd", (0, 0, 0)))
+    monkeypatch.setattr(vdtf.headers, "_CHUNK", chunk)
+    for path, origin in files:
+        spacing = (1, 1, 1) if path.suffix == ".nrrd" else SPACING
+        check(vdtf.read(path), spacing=spacing, origin=origin)

@@ -45,10 +45,12 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["VolumeFileError", "verify", "available_memory", "require_memory", "npz_members",
-           "describe_bytes", "MAX_AXIS"]
+           "describe_bytes", "MAX_AXIS", "MAX_COUNT"]
 
 MAX_AXIS = 2 ** 31 - 1
 """int: the largest size of one axis a header may claim (VTK's extents are C ``int``)."""
+MAX_COUNT = 2 ** 62
+"""int: the largest count of values (tuples, points) a header may claim."""
 
 _CHUNK = 1 << 20            # bytes read (or decompressed) at a time
 _HEADER_LIMIT = 1 << 20     # a text header longer than this is not a header
@@ -385,7 +387,7 @@ def _decompressed_size(ck, field, fh, start, length, limit, codec, where):
     inflater = _Inflater(codec)
     try:
         while left > 0 and inflater.produced < limit and not inflater.eof:
-            data = fh.read(min(_CHUNK // 4, left))
+            data = fh.read(min(max(_CHUNK // 4, 1), left))
             if not data:
                 break
             left -= len(data)
@@ -627,6 +629,10 @@ def _nrrd(ck):
     if "sizes" not in fields:
         ck.fail("sizes", "is missing")
     dims = ck.sizes("sizes", fields["sizes"], dim)
+    if dim == 3 and dims[0] <= 9:
+        ck.fail("sizes", f"starts with {dims[0]}: VTK's NRRD reader takes a fastest axis of at "
+                         "most 9 samples as the components of vectors, so this cannot be read as a "
+                         "3-D volume; save it as .mha, .vti or .npy")
     enc_name = fields.get("encoding", "").lower()
     if enc_name in _NRRD_REFUSED:
         ck.fail("encoding", f"{enc_name!r} is not supported ({_NRRD_REFUSED[enc_name]}); "
@@ -935,7 +941,7 @@ def _npy(ck):
     with open(ck.path, "rb") as fh:
         shape, dtype, header = _npy_header(ck, fh, "header", ck.path.name)
     nbytes = math.prod(shape) * dtype.itemsize
-    what = f"shape {shape} of {dtype}"
+    what = f"{_times(shape) or 'one'} value{'s' if len(shape) else ''} of {dtype}"
     ck.need("shape", nbytes, what)
     ck.exact("shape", nbytes, size - header, what, f"{ck.path.name} after its header")
 
@@ -1024,6 +1030,14 @@ class _XmlArray:
         self.attrs, self.context, self.piece, self.at = attrs, context, piece, at
         self.segments = []          # (start, end) of its own text
 
+    def text(self, start, end):
+        """Its text continues over ``[start, end)`` (joined to the last range if adjacent: a
+        token may span the chunks the file is scanned in)."""
+        if self.segments and self.segments[-1][1] == start:
+            self.segments[-1] = (self.segments[-1][0], end)
+        elif end > start:
+            self.segments.append((start, end))
+
 
 def _xml_scan(ck, fh, size):
     """Scan the XML part of a VTK XML file in bounded chunks: ``(elements, appended)``,
@@ -1054,13 +1068,13 @@ def _xml_scan(ck, fh, size):
         lt = buf.find(b"<", pos)
         if lt < 0:
             if stack and stack[-1][0] == "DataArray" and pos < len(buf):
-                arrays[-1].segments.append((base + pos, base + len(buf)))
+                arrays[-1].text(base + pos, base + len(buf))
             pos = len(buf)
             if not more():
                 break
             continue
         if lt > pos and stack and stack[-1][0] == "DataArray":
-            arrays[-1].segments.append((base + pos, base + lt))
+            arrays[-1].text(base + pos, base + lt)
         pos = lt
         if len(buf) - pos < 4 and more():
             continue                # see enough of the tag to tell a comment
@@ -1179,6 +1193,7 @@ class _Base64:
         self.ck, self.fh, self.field, self.where = ck, fh, field, where
         self.segments = list(segments)
         self.pending = b""
+        self.pads = 0               # '=' among the characters consumed
 
     def _next(self):
         while self.segments:
@@ -1193,7 +1208,9 @@ class _Base64:
                 continue
             self.segments[0] = (start + len(chunk), end)
             a = np.frombuffer(chunk, dtype=np.uint8)
-            return a[~_WHITESPACE[a]].tobytes()
+            text = a[~_WHITESPACE[a]].tobytes()
+            if text:                    # (a chunk of whitespace only: read on)
+                return text
         return b""
 
     def _valid(self, text):
@@ -1201,6 +1218,7 @@ class _Base64:
         if not _B64_ALPHABET[a].all():
             bad = bytes([int(a[~_B64_ALPHABET[a]][0])])
             self.ck.fail(self.field, f"has {bad!r}, not a base64 character, in {self.where}")
+        self.pads += int(np.count_nonzero(a == ord("=")))
         return text
 
     def chars(self, n):
@@ -1249,7 +1267,7 @@ class _Base64:
 
         def read(n):
             while len(state["buf"]) < n and state["left"] > 0:
-                want = min(state["left"], _CHUNK)
+                want = min(state["left"], max(_CHUNK // 4, 1) * 4)     # whole quanta
                 text = self.chars(want)
                 state["left"] = state["left"] - want if len(text) == want else 0
                 state["buf"] += self.decode(text[:len(text) - len(text) % 4])
@@ -1296,7 +1314,7 @@ def _xml_compressed(ck, field, read, blocks, codec, where):
         left = c
         try:
             while left > 0:
-                data = read(min(left, _CHUNK // 4))
+                data = read(min(left, max(_CHUNK // 4, 1)))
                 if not data:
                     ck.fail(field, f"block {i} has {c - left} of its {c} compressed bytes in "
                                    f"{where}: the data is truncated", claimed=c,
@@ -1333,10 +1351,11 @@ def _xml_encoded(ck, label, source, order, word, nbytes, codec, what, *, exact):
             ck.fail(label, f"holds a {claimed}-byte block, but {what} need {nbytes} bytes",
                     claimed=nbytes, available=claimed)
         have = len(text) + (source.rest() if exact else source.skip(run - len(text)))
-        if have < run:
-            ck.exact(label, nbytes, max(have * 3 // 4 - word, 0), what, source.where)
-        if exact and have > run:
-            ck.exact(label, nbytes, have * 3 // 4 - word, what, source.where)
+        if have % 4:
+            ck.fail(label, f"has {have} base64 characters in {source.where}, not a multiple of "
+                           "4: the data is cut off")
+        decoded = have // 4 * 3 - source.pads - word       # the bytes after the header word
+        ck.exact(label, nbytes, decoded, what, source.where, at_least=not exact)
         return
     text = source.chars(wchars)
     first = source.decode(text[:len(text) - len(text) % 4])
@@ -1367,7 +1386,8 @@ def _xml_encoded(ck, label, source, order, word, nbytes, codec, what, *, exact):
 
 
 def _xml_raw(ck, label, fh, size, at, order, word, nbytes, codec, what):
-    """An array in raw appended data at file offset ``at``."""
+    """An array in raw appended data at file offset ``at`` (the data ends at ``size``); returns
+    the offset just past it."""
     where = "the appended data"
     dtype = np.dtype(order + ("u4" if word == 4 else "u8"))
     state = [at]
@@ -1388,7 +1408,7 @@ def _xml_raw(ck, label, fh, size, at, order, word, nbytes, codec, what):
             ck.fail(label, f"holds a {claimed}-byte block, but {what} need {nbytes} bytes",
                     claimed=nbytes, available=claimed)
         ck.exact(label, nbytes, min(size - at - word, nbytes), what, where)
-        return
+        return at + word + nbytes
     nb = int(np.frombuffer(first, dtype=dtype)[0])
     if nb > nbytes + 1 or nb > _MAX_BLOCKS or word * (2 + nb) > size:
         ck.fail(label, f"claims {nb} compressed blocks for {what} ({nbytes} bytes)", claimed=nb,
@@ -1400,6 +1420,18 @@ def _xml_raw(ck, label, fh, size, at, order, word, nbytes, codec, what):
     header = np.concatenate(([nb], np.frombuffer(rest, dtype=dtype))).astype(np.uint64)
     blocks = _xml_blocks(ck, label, header, nbytes, codec, what)
     _xml_compressed(ck, label, read, blocks, codec, where)
+    return state[0]
+
+
+def _appended_end(ck, fh, size, start):
+    """Where the appended data ends: at the file's last ``</AppendedData>``."""
+    tail = min(size - start, max(_CHUNK, 1 << 16))
+    fh.seek(size - tail)
+    at = fh.read(tail).rfind(b"</AppendedData>")
+    if at < 0:
+        ck.fail("AppendedData", "has no end (no </AppendedData> near the end of the file): the "
+                                "file is truncated")
+    return size - tail + at
 
 
 def _vtk_xml(ck, kind):
@@ -1466,7 +1498,7 @@ def _vtk_xml(ck, kind):
             if arr.context == "FieldData" or arr.piece < 0:
                 ntup = whole_tup = ck.integer(f"{label} NumberOfTuples",
                                               a.get("NumberOfTuples", ""), minimum=0,
-                                              maximum=MAX_AXIS)
+                                              maximum=MAX_COUNT)
             elif arr.context == "Coordinates":
                 axis = sum(1 for b in arrays if b.piece == arr.piece
                            and b.context == "Coordinates" and b.at < arr.at)
@@ -1491,6 +1523,9 @@ def _vtk_xml(ck, kind):
 
         # each array's data against what it must hold
         app_start, app_enc = appended if appended else (None, None)
+        app_end, data_end = None, app_start
+        if appended:
+            app_end = _appended_end(ck, fh, size, app_start)
         for arr, label, dtype, count in plan:
             nbytes = count * dtype.itemsize
             what = f"{count} values of {arr.attrs['type']}"
@@ -1513,17 +1548,26 @@ def _vtk_xml(ck, kind):
                 offset = ck.integer(f"{label} offset", arr.attrs.get("offset", ""), minimum=0,
                                     maximum=2 ** 62)
                 if app_enc == "base64":
-                    source = _Base64(ck, fh, [(app_start + offset, size)], label,
+                    source = _Base64(ck, fh, [(app_start + offset, app_end)], label,
                                      "the appended base64 data")
                     _xml_encoded(ck, label, source, order, word, nbytes, codec, what,
                                  exact=False)
                 elif app_enc == "raw":
-                    _xml_raw(ck, label, fh, size, app_start + offset, order, word, nbytes, codec,
-                             what)
+                    end = _xml_raw(ck, label, fh, app_end, app_start + offset, order, word,
+                                   nbytes, codec, what)
+                    data_end = max(data_end, end)
                 else:
                     ck.fail("AppendedData encoding", f"is {app_enc!r}, expected raw or base64")
             else:
                 ck.fail(f"{label} format", f"is {fmt!r}, expected ascii, binary or appended")
+        if app_enc == "raw" and data_end is not None:
+            gap = app_end - data_end
+            fh.seek(data_end)
+            extra = fh.read(min(gap, 4096))
+            if gap > 4096 or extra.strip():
+                ck.fail("AppendedData", f"holds {gap} bytes after the end of its last array: the "
+                                        "data is longer than the header says", claimed=data_end -
+                        app_start, available=app_end - app_start)
 
 
 # ------------------------------------------------------------------------------ legacy VTK
@@ -1572,13 +1616,21 @@ class _Legacy:
         if self.binary:
             self.ck.exact(field, nbytes, min(self.size - here, nbytes), what,
                           "the rest of the file")
+            # VTK writes a newline after binary data: without one the block is cut short (its
+            # last bytes would be the newline) or longer than the header says
             self.fh.seek(here + nbytes)
+            after = self.fh.read(1)
+            if after not in (b"\n", b"\r"):
+                self.ck.fail(field, f"claims {what} ({nbytes} bytes), but the data is not "
+                                    f"followed by the newline that ends a binary block (byte "
+                                    f"{here + nbytes} is {after!r}): the data is truncated or "
+                                    "longer than the header says", claimed=nbytes)
             return
         found, end = _count_tokens(self.fh, here, None, count)
         self.ck.exact(field, count, found, what, "the rest of the file", unit="values")
         self.fh.seek(end)
 
-    def count(self, field, token, maximum=MAX_AXIS):
+    def count(self, field, token, maximum=MAX_COUNT):
         return self.ck.integer(field, token, minimum=0, maximum=maximum)
 
     def attribute_count(self, field):
@@ -1596,9 +1648,10 @@ class _Legacy:
             kw = tokens[0].upper()
             args = tokens[1:]
 
-            def want(n, usage):
-                if len(args) < n:
-                    ck.fail(kw, f"at byte {at} must be '{usage}', got {' '.join(tokens)!r}")
+            def want(n, usage, most=None):
+                if not n <= len(args) <= (n if most is None else most):
+                    ck.fail(kw, f"at byte {at} must be '{usage}', got "
+                                f"{_short(' '.join(tokens))!r}")
 
             if kw == "DATASET":
                 want(1, "DATASET type")
@@ -1611,12 +1664,12 @@ class _Legacy:
                                        "RECTILINEAR_GRID (image data)")
             elif kw == "DIMENSIONS":
                 want(3, "DIMENSIONS nx ny nz")
-                self.dims = ck.sizes("DIMENSIONS", " ".join(args[:3]), 3)
+                self.dims = ck.sizes("DIMENSIONS", " ".join(args), 3)
             elif kw in ("SPACING", "ASPECT_RATIO", "ORIGIN"):
                 want(3, f"{kw} x y z")
             elif kw in ("X_COORDINATES", "Y_COORDINATES", "Z_COORDINATES"):
                 want(2, f"{kw} n type")
-                n = self.count(kw, args[0])
+                n = self.count(kw, args[0], MAX_AXIS)
                 if self.dims is not None and n != self.dims["XYZ".index(kw[0])]:
                     ck.fail(kw, f"holds {n} values, but DIMENSIONS has "
                                 f"{self.dims['XYZ'.index(kw[0])]} along {kw[0].lower()}")
@@ -1633,7 +1686,7 @@ class _Legacy:
                             available=expected)
                 self.owner = (kw, n)
             elif kw == "SCALARS":
-                want(2, "SCALARS name type [components]")
+                want(2, "SCALARS name type [components]", 3)
                 ncomp = ck.integer("SCALARS components", args[2], minimum=1, maximum=4) \
                     if len(args) > 2 else 1
                 n = self.attribute_count(kw)

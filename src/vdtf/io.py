@@ -317,8 +317,8 @@ def _read_npz(path, scalars, limit, source):
         shapes = ", ".join(f"{k!r} {members[k][0]}" for k in keys) or "none"
         raise ValueError(f"{path} holds no 3-D array among its arrays: {shapes}")
     shape, dt, nbytes = members[key]
-    require_memory(path, f"array {key!r}", nbytes, limit, f"shape {shape} of {dt}",
-                   source=source)
+    require_memory(path, f"array {key!r}", nbytes, limit,
+                   f"{' × '.join(map(str, shape))} values of {dt}", source=source)
     for small in ("spacing", "origin"):
         if small in members and members[small][2] > 4096:
             raise VolumeFileError(path, f"array {small!r}", f"has shape {members[small][0]}, "
@@ -340,12 +340,16 @@ def _read_raw(path, shape, dtype, offset, byte_order, limit, source):
             f"reading {path} needs both shape=(nz, ny, nx) and dtype= (missing {missing}): a "
             ".raw file has no header"
         )
-    shape_t = check_ints(shape, "shape", length=3, minimum=1, what="3 integers (nz, ny, nx)")
-    dt = check_dtype(dtype, kinds="biuf")
-    check_choice(byte_order, "byte_order", tuple(_BYTE_ORDERS))
+    try:
+        shape_t = check_ints(shape, "shape", length=3, minimum=1,
+                             what="3 integers (nz, ny, nx)")
+        dt = check_dtype(dtype, kinds="biuf")
+        check_choice(byte_order, "byte_order", tuple(_BYTE_ORDERS))
+        offset = check_int(offset, "offset", minimum=0)
+    except (TypeError, ValueError) as exc:       # the same error, naming the file too
+        raise type(exc)(f"{exc} (reading {path})") from None
     if dt.itemsize > 1:
         dt = dt.newbyteorder(_BYTE_ORDERS[byte_order])
-    offset = check_int(offset, "offset", minimum=0)
     size = path.stat().st_size
     available = size - offset
     count = 1
