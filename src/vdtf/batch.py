@@ -213,19 +213,61 @@ def _message(exc):
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+def _worker_memory_left():
+    """Bytes a read may take on this Dask worker before its nanny would kill it (the worker's
+    memory limit times ``distributed.worker.memory.terminate``, less what the process holds);
+    None off a worker or without a limit."""
+    try:
+        from distributed import get_worker
+
+        worker = get_worker()
+    except (ImportError, ValueError):
+        return None
+    manager = getattr(worker, "memory_manager", None)
+    limit = getattr(manager, "memory_limit", None) or getattr(worker, "memory_limit", None)
+    if not limit:
+        return None
+    import dask
+    import psutil
+
+    fraction = dask.config.get("distributed.worker.memory.terminate", 0.95)
+    fraction = 0.95 if fraction is False or fraction is None else float(fraction)
+    held = psutil.Process().memory_info().rss
+    return max(int(limit * fraction) - held, 0)
+
+
 def _load(spec, read_options):
     """Load task: ``(volume, seconds)``, a path read here with :func:`vdtf.read` or a Volume
-    passed through; :class:`_Failed` when it cannot be read."""
+    passed through; :class:`_Failed` when it cannot be read.
+
+    A file is read with ``max_bytes`` (unless ``read_options`` gives one) set to what the
+    worker's memory limit leaves (:func:`_worker_memory_left`), so a file too big for the
+    worker is an error row at once instead of a worker its nanny kills; a header that lies
+    is refused before anything is allocated (:func:`vdtf.read`)."""
     t0 = time.perf_counter()
+    chosen = None               # the max_bytes this worker's memory limit set
     try:
         if isinstance(spec, (str, os.PathLike)):
             from .io import read
 
-            volume = read(spec, **read_options)
+            options = dict(read_options)
+            if options.get("max_bytes") is None:
+                left = _worker_memory_left()
+                if left is not None:
+                    from .headers import available_memory
+
+                    machine = available_memory()
+                    chosen = options["max_bytes"] = left if machine is None else min(left,
+                                                                                     machine)
+            volume = read(spec, **options)
         else:
             volume = spec
     except Exception as exc:  # noqa: BLE001 - every failure becomes an error row
-        return _Failed(_message(exc))
+        message = _message(exc)
+        if chosen is not None and getattr(exc, "available", None) == chosen \
+                and "max_bytes=" in message:
+            message += " (what this Dask worker's memory limit leaves)"
+        return _Failed(message)
     return volume, time.perf_counter() - t0
 
 
@@ -899,7 +941,10 @@ def optimize_many(volumes, tf0, cameras, *, client=None, output=None, warm_start
         callable returning a backend, picklable) is called by each task, and the backend it
         makes is released after it.
     read_options : dict, optional
-        Keywords for :func:`vdtf.read` (``shape``, ``dtype`` for ``.raw`` files, ...).
+        Keywords for :func:`vdtf.read` (``shape``, ``dtype`` for ``.raw`` files, ...). On a
+        worker with a memory limit, ``max_bytes`` defaults to what that limit leaves, so a file
+        too big for the worker, or whose header lies, is an error row at once and no worker
+        dies reading it.
     progress : bool
         Show a tqdm progress bar.
     workers : int, optional
