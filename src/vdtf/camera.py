@@ -15,10 +15,12 @@ view); an orthographic ray leaves ``eye + x·(height·W/H)/2·r + y·height/2·u
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
-from .validation import check_choice, check_int, check_real, check_size, check_vector3
+from .validation import (check_choice, check_instance, check_int, check_real, check_size,
+                         check_vector3)
 
 __all__ = ["Camera"]
 
@@ -348,8 +350,49 @@ class Camera:
 
     @classmethod
     def from_dict(cls, d) -> "Camera":
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        d : Mapping
+            As written by :meth:`to_dict`: ``projection``, ``size``, ``fov``, ``height`` and
+            either the orbit (``azimuth``, ``elevation``, ``distance``) or the placement
+            (``eye``, ``target``, ``up``); a missing key takes the constructor's default.
+
+        Returns
+        -------
+        Camera
+
+        Raises
+        ------
+        TypeError
+            If ``d`` is not a mapping, or a value has the wrong type (the message names it).
+        ValueError
+            If a key is unknown, orbit and placement keys are mixed, ``eye`` comes without
+            ``target`` or the reverse, or a value is invalid (the message names the key).
+
+        Examples
+        --------
+        >>> cam = Camera.orbit(45, 10, size=(32, 16))
+        >>> Camera.from_dict(cam.to_dict()).to_dict() == cam.to_dict()
+        True
+        """
+        check_instance(d, "d", Mapping, what="a dict as written by Camera.to_dict()")
+        orbit, placement = {"azimuth", "elevation", "distance"}, {"eye", "target", "up"}
+        allowed = orbit | placement | {"projection", "size", "fov", "height"}
+        for key in d:
+            if key not in allowed:
+                raise ValueError(f"camera dict has unknown key {key!r} (expected keys "
+                                 f"{sorted(allowed)})")
         d = dict(d)
+        if orbit & set(d) and placement & set(d):
+            raise ValueError(f"camera dict mixes orbit keys {sorted(orbit & set(d))} with "
+                             f"placement keys {sorted(placement & set(d))}; give one or the other")
+        if placement & set(d):
+            for key in ("eye", "target"):
+                if key not in d:
+                    raise ValueError(f"camera dict has {sorted(placement & set(d))} but no "
+                                     f"{key!r}: a placed camera needs both 'eye' and 'target'")
         if "eye" in d:
             return cls.look_at(d["eye"], d["target"], up=d.get("up", (0, 0, 1)),
                                projection=d.get("projection", "orthographic"),

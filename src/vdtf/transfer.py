@@ -199,6 +199,38 @@ def _list_repr(arr, limit=6):
     return "[" + ", ".join(vals) + "]"
 
 
+# what a transfer function read from JSON may hold: no more numbers per key than the most bins
+# it can be drawn on (a colour table four columns of them), and no more text than they take
+_JSON_MAX_VALUES = MAX_BINS
+_JSON_MAX_CHARS = 16 * 2 ** 20
+
+
+def _json_values(value):
+    """How many numbers (or other leaves) a parsed JSON value holds, nested lists counted."""
+    count, stack = 0, [value]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, (list, tuple)):
+            stack.extend(item)
+        elif isinstance(item, Mapping):
+            stack.extend(item.values())
+        else:
+            count += 1
+    return count
+
+
+def _check_json_sizes(d, kind):
+    for key, value in d.items():
+        if key == "terms" or not isinstance(value, (list, tuple)):
+            continue
+        limit = 4 * _JSON_MAX_VALUES if key == "colormap" else _JSON_MAX_VALUES
+        n = _json_values(value)
+        if n > limit:
+            raise ValueError(f"{kind} key {key!r} holds {n} values, more than the {limit} a "
+                             f"transfer function may have (vdtf.validation.MAX_BINS = {MAX_BINS}"
+                             f"{' RGBA rows' if key == 'colormap' else ''})")
+
+
 def _check_keys(d, kind, required, optional=("colormap",)):
     for key in required:
         if key not in d:
@@ -602,7 +634,8 @@ class TransferFunctionBase(abc.ABC):
             If ``d`` is not a mapping.
         ValueError
             If ``type`` is missing or unknown, a key is missing or unexpected (the message names
-            the key), or a value is invalid.
+            the key), a value is invalid, or a key holds more numbers than
+            :data:`vdtf.validation.MAX_BINS` (a colormap: 4 × that many).
 
         Examples
         --------
@@ -627,6 +660,7 @@ class TransferFunctionBase(abc.ABC):
         if not issubclass(sub, cls):
             raise ValueError(f"key 'type' is {name!r}, expected {cls.__name__!r}")
         _check_keys(d, name, sub._required_keys, sub._optional_keys)
+        _check_json_sizes(d, name)
         return sub._from_fields(d)
 
     def to_json(self, *, indent=None) -> str:
@@ -654,10 +688,16 @@ class TransferFunctionBase(abc.ABC):
         """The JSON object in ``text``; the messages start with ``path`` (read by
         :meth:`load`) or name the argument ``s`` (:meth:`from_json`)."""
         lead, where = ("s is", "s must hold") if path is None else (f"{path}:", f"{path}: expected")
+        if len(text) > _JSON_MAX_CHARS:
+            size = str(len(text)) if path is None else f"more than {_JSON_MAX_CHARS}"
+            raise ValueError(f"{lead} {size} characters of JSON; a {cls._kind} takes at most "
+                             f"{_JSON_MAX_CHARS}")
         try:
             d = json.loads(text)
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise ValueError(f"{lead} not valid JSON: {exc}") from exc
+        except RecursionError:
+            raise ValueError(f"{lead} JSON nested too deeply to be a {cls._kind}") from None
         if not isinstance(d, dict):
             raise ValueError(f"{where} a JSON object describing a {cls._kind}, got "
                              f"{type(d).__name__}")
@@ -681,7 +721,8 @@ class TransferFunctionBase(abc.ABC):
         TypeError
             If ``s`` is not text.
         ValueError
-            If ``s`` is not valid JSON, not an object, or not a valid transfer function dict.
+            If ``s`` is not valid JSON (or nested too deeply, or longer than 16 MiB), not an
+            object, or not a valid transfer function dict.
         """
         check_instance(s, "s", (str, bytes, bytearray), what="JSON text (str)")
         return cls.from_dict(cls._dict_from_text(s))
@@ -714,12 +755,16 @@ class TransferFunctionBase(abc.ABC):
         OSError
             If the file cannot be read.
         ValueError
-            If the file is not valid JSON or not a valid transfer function; the message starts
-            with the path.
+            If the file is not UTF-8 JSON, holds more than 16 MiB of it, or is not a valid
+            transfer function; the message starts with the path.
         """
         path = os.fspath(path)
-        with open(path, encoding="utf-8") as fh:
-            d = cls._dict_from_text(fh.read(), path)
+        try:
+            with open(path, encoding="utf-8") as fh:
+                text = fh.read(_JSON_MAX_CHARS + 1)     # never more than a TF's JSON takes
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{path}: not UTF-8 text ({exc})") from None
+        d = cls._dict_from_text(text, path)
         try:
             return cls.from_dict(d)
         except (TypeError, ValueError) as exc:
