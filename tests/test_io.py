@@ -246,18 +246,20 @@ def test_raw_truncated_names_path_and_sizes(tmp_path):
     path = tmp_path / "short.raw"
     path.write_bytes(bytes(100))
     expected = 4 * 5 * 6 * 2
-    msg = (re.escape(str(path)) + rf" is truncated: it has 100 bytes, expected {expected} "
-           r"for shape \(4, 5, 6\) dtype int16")
-    with pytest.raises(ValueError, match=msg):
+    msg = (re.escape(str(path)) + rf": shape = \(4, 5, 6\) with dtype int16 needs {expected} "
+           r"bytes, but the file holds 100: the data is truncated")
+    with pytest.raises(VolumeFileError, match=msg) as info:
         vdtf.read(path, shape=(4, 5, 6), dtype=np.int16)
+    assert (info.value.claimed, info.value.available) == (expected, 100)
 
 
 def test_raw_too_long_and_offset_past_end(tmp_path):
     path = tmp_path / "long.raw"
     path.write_bytes(bytes(9))
-    with pytest.raises(ValueError, match=re.escape(str(path)) + " is too long: it has 9 bytes"):
+    with pytest.raises(VolumeFileError, match=re.escape(str(path)) + ": shape = .* needs 8 "
+                                              "bytes, but the file holds 9: the data is longer"):
         vdtf.read(path, shape=(2, 2, 2), dtype=np.uint8)
-    with pytest.raises(ValueError, match="is truncated: it has 0 bytes after offset 20"):
+    with pytest.raises(VolumeFileError, match="holds 0 after offset 20: the data is truncated"):
         vdtf.read(path, shape=(2, 2, 2), dtype=np.uint8, offset=20)
 
 
@@ -607,7 +609,7 @@ def test_vti_data_shorter_than_its_extent_is_refused(tmp_path, mode, compressor)
     raw = path.read_bytes()
     assert raw.count(b'Extent="0 9 0 5 0 6"') == 2
     path.write_bytes(raw.replace(b'Extent="0 9 0 5 0 6"', b'Extent="0 9 0 5 0 7"'))
-    with pytest.raises(VolumeFileError, match=r"DataArray 'density' (claims 480 values of Int16 "
+    with pytest.raises(VolumeFileError, match=r"DataArray 'density' (claims 480 values of Int16"
                                               r".*truncated|holds a 840-byte block, but 480 "
                                               r"values of Int16 need 960 bytes|has compressed "
                                               r"blocks of 840 bytes in all, but 480 values)"):

@@ -283,13 +283,13 @@ class _Checker:
         """``available`` bytes (or values) must equal ``claimed`` (at least, with
         ``at_least``)."""
         available = max(available, 0)
+        said = what if what.startswith(f"{claimed} {unit}") else f"{what} ({claimed} {unit})"
         if available < claimed:
-            self.fail(field, f"claims {what} ({claimed} {unit}), but {where} holds {available}: "
-                             "the data is truncated", claimed=claimed, available=available)
+            self.fail(field, f"claims {said}, but {where} holds {available}: the data is "
+                             "truncated", claimed=claimed, available=available)
         if available > claimed and not at_least:
-            self.fail(field, f"claims {what} ({claimed} {unit}), but {where} holds {available}: "
-                             "the data is longer than the header says", claimed=claimed,
-                      available=available)
+            self.fail(field, f"claims {said}, but {where} holds {available}: the data is longer "
+                             "than the header says", claimed=claimed, available=available)
 
     def data_file(self, field, name):
         """A data file named in the header, relative to the header's folder."""
@@ -758,8 +758,11 @@ def _nifti(ck, gz):
                            "data is truncated", claimed=nbytes, available=_DEFLATE_RATIO * size)
         total = _decompressed_size(ck, "dim", fh, 0, size, vox_offset + nbytes + 1, "gzip",
                                    ck.path.name)
-    ck.exact("dim", nbytes, total - vox_offset, what,
-             f"the gzip stream of {ck.path.name} after vox_offset {vox_offset}")
+    where = f"the gzip stream of {ck.path.name} after vox_offset {vox_offset}"
+    if total > vox_offset + nbytes:         # decompression stopped one byte past the claim
+        ck.fail("dim", f"claims {what} ({nbytes} bytes), but {where} holds more: the data is "
+                       "longer than the header says", claimed=nbytes, available=nbytes + 1)
+    ck.exact("dim", nbytes, total - vox_offset, what, where)
 
 
 # ------------------------------------------------------------------------------ DICOM
@@ -820,7 +823,8 @@ class _DicomWalk:
                 if len(peek) < 2 or struct.unpack("<H", peek)[0] != 0x0002:
                     return
             at, tag, vr, length = self.element(order, explicit)
-            name = _DICOM_TAGS.get(tag, f"({tag[0]:04X},{tag[1]:04X})")
+            name = _DICOM_TAGS.get(tag, "PixelData" if tag == (0x7FE0, 0x0010)
+                                   else f"({tag[0]:04X},{tag[1]:04X})")
             if tag in ((0xFFFE, 0xE00D), (0xFFFE, 0xE0DD)):     # item/sequence delimiter
                 return
             if tag == (0x7FE0, 0x0010) and depth == 0:
@@ -910,7 +914,7 @@ def _dicom(ck):
 
 
 # ------------------------------------------------------------------------------ numpy
-def _npy_header(ck, fh, field, where):
+def _npy_header(ck, fh, field):
     """``(shape, dtype, header length)`` of the .npy data at ``fh``'s position."""
     from numpy.lib import format as npformat
 
@@ -924,22 +928,22 @@ def _npy_header(ck, fh, field, where):
         else:
             raise ValueError(f"unknown .npy version {version}")
     except Exception as exc:  # noqa: BLE001 - ValueError, EOFError, SyntaxError, ...
-        ck.fail(field, f"is not a valid .npy header in {where}: {exc}")
+        ck.fail(field, f"is not a valid .npy header: {exc}")
     if dtype.hasobject:
-        ck.fail(field, f"in {where} holds Python objects (dtype {dtype}), which are not read "
-                       "(they would need pickle)")
+        ck.fail(field, f"holds Python objects (dtype {dtype}), which are not read (they would "
+                       "need pickle)")
     if dtype.itemsize == 0 and dtype.kind in "SUV":
-        ck.fail(field, f"in {where} has a dtype without size ({dtype})")
+        ck.fail(field, f"has a dtype without size ({dtype})")
     for i, n in enumerate(shape):
         if not 0 <= n <= 2 ** 62:
-            ck.fail(field, f"in {where} has shape {shape}: size {i} is out of range")
+            ck.fail(field, f"has shape {shape}: size {i} is out of range", claimed=n)
     return tuple(int(n) for n in shape), dtype, fh.tell() - start
 
 
 def _npy(ck):
     size = ck.path.stat().st_size
     with open(ck.path, "rb") as fh:
-        shape, dtype, header = _npy_header(ck, fh, "header", ck.path.name)
+        shape, dtype, header = _npy_header(ck, fh, "header")
     nbytes = math.prod(shape) * dtype.itemsize
     what = f"{_times(shape) or 'one'} value{'s' if len(shape) else ''} of {dtype}"
     ck.need("shape", nbytes, what)
@@ -998,16 +1002,20 @@ def npz_members(path, *, max_bytes=None, source=None):
                         claimed=info.file_size, available=limit)
             try:
                 with archive.open(info) as fh:
-                    shape, dtype, header = _npy_header(ck, fh, field, ck.path.name)
+                    shape, dtype, header = _npy_header(ck, fh, field)
             except VolumeFileError:
                 raise
             except (zipfile.BadZipFile, OSError, EOFError, zlib.error, ValueError) as exc:
                 ck.fail(field, f"cannot be read: {exc}")
             nbytes = math.prod(shape) * dtype.itemsize
             if header + nbytes != info.file_size:
-                ck.exact(field, header + nbytes, info.file_size,
-                         f"shape {shape} of {dtype} (with its header)",
-                         "the archive's record of the member")
+                short = header + nbytes > info.file_size
+                ck.fail(field, f"has a .npy header for {_times(shape) or 'one'} values of {dtype} "
+                               f"({header + nbytes} bytes with the header), but the archive "
+                               f"records {info.file_size} bytes for it: "
+                               + ("the data is truncated" if short else
+                                  "the data is longer than the header says"),
+                        claimed=header + nbytes, available=info.file_size)
             out[key] = (shape, dtype, nbytes)
     return out
 
@@ -1580,6 +1588,10 @@ _LEGACY_DATASETS = {"POLYDATA": "PolyData", "UNSTRUCTURED_GRID": "UnstructuredGr
                     "STRUCTURED_GRID": "StructuredGrid"}
 
 
+def _tuples(n, ncomp, tname):
+    return f"{n} values of {tname}" if ncomp == 1 else f"{n} × {ncomp} values of {tname}"
+
+
 class _Legacy:
     """A walk over a legacy VTK file: each keyword line, each array's data checked and
     skipped."""
@@ -1695,7 +1707,7 @@ class _Legacy:
                 if not (peek and peek[0].upper() == "LOOKUP_TABLE" and len(peek) == 2):
                     self.fh.seek(nxt)
                 self.data(f"SCALARS {args[0]!r}", n * ncomp, args[1],
-                          f"{n} × {ncomp} values of {args[1]}")
+                          _tuples(n, ncomp, args[1]))
             elif kw == "COLOR_SCALARS":
                 want(2, "COLOR_SCALARS name components")
                 ncomp = ck.integer("COLOR_SCALARS components", args[1], minimum=1, maximum=4)
@@ -1713,13 +1725,13 @@ class _Legacy:
                 ncomp = {"VECTORS": 3, "NORMALS": 3, "TENSORS": 9, "TENSORS6": 6}.get(kw, 1)
                 n = self.attribute_count(kw)
                 self.data(f"{kw} {args[0]!r}", n * ncomp, args[1],
-                          f"{n} × {ncomp} values of {args[1]}")
+                          _tuples(n, ncomp, args[1]))
             elif kw == "TEXTURE_COORDINATES":
                 want(3, "TEXTURE_COORDINATES name dim type")
                 ncomp = ck.integer("TEXTURE_COORDINATES dim", args[1], minimum=1, maximum=3)
                 n = self.attribute_count(kw)
                 self.data(f"{kw} {args[0]!r}", n * ncomp, args[2],
-                          f"{n} × {ncomp} values of {args[2]}")
+                          _tuples(n, ncomp, args[2]))
             elif kw == "FIELD":
                 want(2, "FIELD name arrays")
                 narrays = self.count("FIELD arrays", args[1], maximum=1 << 16)
@@ -1742,7 +1754,7 @@ class _Legacy:
                                        maximum=4096)
                     ntup = self.count(f"FIELD array {spec[0]!r} tuples", spec[2])
                     self.data(f"FIELD array {spec[0]!r}", ncomp * ntup, spec[3],
-                              f"{ntup} × {ncomp} values of {spec[3]}")
+                              _tuples(ntup, ncomp, spec[3]))
             elif kw == "METADATA":
                 self.metadata()
             else:

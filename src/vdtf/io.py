@@ -356,15 +356,16 @@ def _read_raw(path, shape, dtype, offset, byte_order, limit, source):
     for n in shape_t:
         count *= n
     expected = count * dt.itemsize
-    require_memory(path, "shape", expected, limit,
-                   f"{' × '.join(map(str, shape_t))} voxels of {np.dtype(dtype)}", source=source)
+    what = f"{' × '.join(map(str, shape_t))} voxels of {np.dtype(dtype)}"
+    require_memory(path, "shape", expected, limit, what, source=source)
     if available != expected:
-        what = "is truncated: it has" if available < expected else "is too long: it has"
         after = f" after offset {offset}" if offset else ""
-        raise ValueError(
-            f"{path} {what} {max(available, 0)} bytes{after}, expected {expected} for shape "
-            f"{shape_t} dtype {np.dtype(dtype)}"
-        )
+        end = "the data is truncated" if available < expected else \
+            "the data is longer than shape and dtype say"
+        raise VolumeFileError(path, "shape", f"= {shape_t} with dtype {np.dtype(dtype)} needs "
+                                             f"{expected} bytes, but the file holds "
+                                             f"{max(available, 0)}{after}: {end}",
+                              claimed=expected, available=max(available, 0))
     try:
         data = np.fromfile(path, dtype=dt, count=count, offset=offset)
     except Exception as exc:
