@@ -17,8 +17,13 @@ gradient.
 
 Beyond the paper (``docs/optimization.md``, "Design that holds on data it has never seen"):
 
+* with ``importance=`` the default ``E_V`` is ``−ln Σ_b Î[b]·VHn[b]`` (``Î = I/max I``): the
+  log of the important share, scale-free, so a feature hidden at a share of 1e-5 is pulled out
+  where eq. 6 stops at a local minimum; ``visibility_energy="paper"`` names eq. 6 (the default
+  without an importance), ``"kl"`` the divergence to the importance-weighted bins;
 * ``visibility_target=`` replaces ``E_V`` by ``KL(target ‖ achieved)`` over the component shares
   of a mixture (:mod:`vdtf.shares`) or over the bins;
+* ``region=`` measures everything on a screen region's rays (one region, or one per view);
 * the *context term* ``E_K = Σ_j ([f − share_j]₊/f)²`` over the bells that held ``>= 5 %`` of
   the visibility at the start (floor ``f = 2 %``) is added to ``E_C``, and the default bounds
   come from the start (:func:`start_bounds`);
@@ -424,6 +429,10 @@ class Objective:
         bells without a visibility target.
     view_weights : sequence of float, optional
         ``ω_v`` of several views (default equal).
+    visibility_energy : {"auto", "log", "paper", "kl"}
+        The visibility term (:func:`resolve_visibility_energy`).
+    region : box, mask or a sequence of them, optional
+        The screen region(s) the energy is measured on (:func:`view_regions`).
     integration : {"sampled", "preintegrated", "quadratic"}
         Passed to the backend (:func:`vdtf.reference.visibility_histogram`).
 

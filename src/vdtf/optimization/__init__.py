@@ -27,10 +27,16 @@ for every parameter that ``fit=`` holds fixed. The search direction uses the pro
 ``hard_bounds=False`` the bounds are the paper's soft E_C only (it pulls back). The peaks of a
 mixture move as ``ln a`` (``options["log_amplitudes"]``; see :mod:`._problem`).
 
+The context floor of the energy (a bell that held 5 % of the visibility keeps 2 %) is a
+constraint ``"sd"`` and ``"cg"`` know: near it the trial points are lifted onto its
+linearization and the direction follows the tangent of the shares held there (gradient
+projection, ``_constraints``; ``options["active_set"]``).
+
 The package follows :mod:`scipy.optimize`'s layout: ``_linesearch`` (strong Wolfe and
-backtracking along the projected path), ``_descent`` (SD and CG), ``_scipy`` (the bridge to
-scipy), ``_explore`` (paper §4.3), ``_problem`` (the variables and the run's bookkeeping) and
-``_result`` (the result types); this module re-exports the public names.
+backtracking along the projected path), ``_descent`` (SD and CG), ``_constraints`` (the context
+floor as a constraint), ``_scipy`` (the bridge to scipy), ``_explore`` (paper §4.3),
+``_problem`` (the variables and the run's bookkeeping) and ``_result`` (the result types); this
+module re-exports the public names.
 
 :func:`explore` (paper §4.3) moves one parameter in one direction until the energy reaches a
 local minimum along that line.
