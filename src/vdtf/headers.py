@@ -581,6 +581,7 @@ for _names, _code in (
         (("float",), "f4"), (("double",), "f8")):
     for _n in _names:
         _NRRD_TYPES[_n] = _code
+del _names, _code, _n
 _NRRD_ENCODINGS = {"raw": "raw", "gz": "gzip", "gzip": "gzip"}
 _NRRD_REFUSED = {"txt": "VTK's NRRD reader reads text data as raw bytes",
                  "text": "VTK's NRRD reader reads text data as raw bytes",
