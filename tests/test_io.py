@@ -540,6 +540,7 @@ def test_lists_of_data_files_are_refused_clearly(tmp_path, suffix, header):
         vdtf.read(path)
 
 
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs named pipes (os.mkfifo)")
 def test_a_data_file_that_is_not_a_regular_file_is_refused(tmp_path):
     os.mkfifo(tmp_path / "pipe.raw")            # reading it would block for ever
     path = meta(tmp_path, "4 4 4", data_file="pipe.raw")
