@@ -1097,16 +1097,13 @@ ZARR_CASES = [
     pytest.param({"shape": "big"}, r"integers", id="shape not a list"),
     pytest.param({"shape": [4, 5], **_chunks([2, 5])}, r"\(2-D\); a volume needs a 3-D array",
                  id="2-D"),
-    pytest.param(_chunks([0, 5, 6]), r"chunks \(0, 5, 6\)", id="zero chunks",
-                 marks=pytest.mark.xfail(reason="vdtf.chunked: the message about chunks of 0 "
-                                                "does not name the store", strict=False)),
+    pytest.param(_chunks([0, 5, 6]), r"chunks \(0, 5, 6\)", id="zero chunks"),
     pytest.param({"shape": [10 ** 5] * 3, **_chunks([10 ** 5] * 3)}, r"more than memory_budget",
                  id="huge chunks"),
     pytest.param({"data_type": "quaternion"}, r"quaternion", id="unknown dtype"),
     pytest.param(None, r"cannot open the zarr store", id="not JSON"),
-    pytest.param({"shape": [2 ** 63] * 3}, r"shape", id="overflowing shape",
-                 marks=pytest.mark.xfail(reason="vdtf.chunked: a shape of 2**63 per axis gives "
-                                                "a bare MemoryError", strict=False)),
+    pytest.param({"shape": [2 ** 63] * 3}, r"shape", id="overflowing shape"),
+    pytest.param({"shape": [10 ** 5] * 3}, r"voxels, more than vdtf reads", id="vast shape"),
 ]
 
 

@@ -84,6 +84,47 @@ def _stat_key(st):
     return (st.st_mtime_ns, st.st_size, st.st_ino)
 
 
+#: The most voxels a store may claim: a scan of more (at about 1 GB/s) takes days, and a
+#: claim that large in a few bytes of metadata is a lie to refuse at once.
+MAX_VOXELS = 2**48
+
+
+def _check_geometry(raw, where):
+    """Refuse metadata whose shape or chunk shape no array can have: sizes that are not
+    integers in ``[0, 2**31 − 1]``, chunks that are not positive, or more than
+    :data:`MAX_VOXELS` voxels (a ``ValueError`` naming the store). Malformed documents are
+    left to zarr, whose error :func:`open_zarr` reports."""
+    import json
+
+    try:
+        meta = json.loads(raw)
+    except ValueError:
+        return
+    if not isinstance(meta, dict):
+        return
+    shape = meta.get("shape")
+    grid = meta.get("chunk_grid")
+    chunks = meta.get("chunks")  # zarr v2
+    if isinstance(grid, dict):
+        chunks = (grid.get("configuration") or {}).get("chunk_shape", chunks)
+    limit = 2**31 - 1
+    for name, values, low in (("shape", shape, 0), ("chunks", chunks, 1)):
+        if not isinstance(values, list) or not all(
+                isinstance(v, int) and not isinstance(v, bool) for v in values):
+            continue  # zarr names what is wrong with it
+        bad = [v for v in values if not low <= v <= limit]
+        if bad:
+            raise ValueError(f"{where} has {name} {tuple(values)}: each size must be an "
+                             f"integer in [{low}, {limit}]")
+    if isinstance(shape, list) and all(isinstance(v, int) for v in shape) and shape:
+        total = 1
+        for v in shape:
+            total *= v
+        if total > MAX_VOXELS:
+            raise ValueError(f"{where} claims shape {tuple(shape)}: {total:.3e} voxels, more "
+                             f"than vdtf reads from one store ({MAX_VOXELS:.3e})")
+
+
 class ZarrSource:
     """One 3-D selection of a zarr array in a local store, read by reference.
 
@@ -144,7 +185,9 @@ class ZarrSource:
             )
         st = os.stat(self._meta_file)
         self._stat = _stat_key(st)
-        self._stamp = _metadata_stamp(self._meta_file.read_bytes())
+        raw = self._meta_file.read_bytes()
+        self._stamp = _metadata_stamp(raw)
+        _check_geometry(raw, self._where)
         self._array = zarr.open_array(store=str(self._store), path=self._array_path or None,
                                       mode="r")
         self._opened_ns = opened
