@@ -28,7 +28,11 @@ Beyond the paper (``docs/optimization.md``, "Design that holds on data it has ne
   the visibility at the start (floor ``f = 2 %``) is added to ``E_C``, and the default bounds
   come from the start (:func:`start_bounds`);
 * ``camera=`` may be a sequence: ``E_V`` and ``E_K`` are the weighted means over the views;
-* ``fit=`` names the free parameters; the gradient of the others is 0.
+* ``fit=`` names the free parameters; the gradient of the others is 0;
+* ``image_target=`` adds an image term ``β_I·E_I`` (:class:`ImageTerm`): the mean loss between
+  each view's render and a given picture, with its exact gradient by the image's adjoint
+  (:meth:`vdtf.backend.BackendBase.render_gradient`), so that a design can ask for the
+  visibility of a feature while staying close to a look.
 
 The gradient ``∂E/∂θ`` comes either from the adjoint sweep of design §4 (``gradient="adjoint"``:
 one forward and one adjoint sweep, then the chain rule through the analytic ``∂A/∂θ``) or from
@@ -60,7 +64,7 @@ from .shares import (BIN_TARGET_FLOOR, SHARE_FLOOR, check_visibility_target, com
 from .transfer import GaussianMixture, TransferFunction
 from .transfer2d import GaussianMixture2D, TransferFunction2D, table_2d
 
-__all__ = ["Energy", "Objective", "evaluate", "GRADIENTS", "OPEN_BOUND_MARGIN", "MAX_PEAK",
+__all__ = ["Energy", "Objective", "ImageTerm", "IMAGE_LOSSES", "evaluate", "GRADIENTS", "OPEN_BOUND_MARGIN", "MAX_PEAK",
            "VISIBILITY_ENERGIES", "resolve_visibility_energy", "view_regions",
            "FD_STEP_FLOAT64", "FD_STEP_FLOAT32", "FIT_CHOICES", "CONTEXT_FLOOR",
            "CONTEXT_MIN_SHARE", "check_cameras", "check_fit", "check_context", "start_bounds",
@@ -100,6 +104,15 @@ def check_bounds(bounds, tf):
     :func:`vdtf.validation.check_bounds` with ``None`` meaning :func:`start_bounds` (the
     energy's default, so it is bound here)."""
     return validation.check_bounds(bounds, tf, default=start_bounds)
+
+
+def _all_zero(weights):
+    """Whether ``weights`` are three numbers, all 0."""
+    try:
+        w = np.asarray(weights, dtype=np.float64)
+    except (TypeError, ValueError):
+        return False
+    return w.shape == (3,) and not np.any(w)
 
 
 def _is_mixture(tf):
@@ -255,6 +268,128 @@ def view_regions(region, cameras, size=None):
 # the result
 # --------------------------------------------------------------------------------------------
 
+#: The image losses :class:`ImageTerm` names (a callable is the other choice).
+IMAGE_LOSSES = ("l2", "l1")
+
+
+class ImageTerm:
+    """An image term ``E_I``: how far each view's render is from a picture.
+
+    ``E_I = Σ_v ω_v·loss(I_v(θ), P_v) + λ·Σ_b (A[b+1] − A[b])²`` with ``I_v`` the render of view
+    ``v`` (premultiplied RGBA over ``background``, the channels the picture has), ``P_v`` the
+    picture, ``ω_v`` the view weights and ``λ`` the smoothness of the opacity table (the prior
+    of DiffDVR's reconstructions). ``"l2"`` is the mean squared difference over the pixels and
+    channels, ``"l1"`` the mean absolute difference (its gradient the sign); a callable
+    ``loss(image, picture)`` returns ``(value, ∂value/∂image)``.
+
+    Parameters
+    ----------
+    images : array_like of shape (H, W, C), or a sequence of them (one per view)
+        The pictures, ``C`` = 3 (RGB) or 4 (RGBA), values in ``[0, 1]``; one for every view or
+        one per view, each of its camera's size.
+    weight : float
+        ``β_I`` (>= 0).
+    loss : {"l2", "l1"} or callable
+    colormap : str or array_like, optional
+        The colour map of the renders (held fixed; default the transfer function's at the
+        start, :func:`vdtf.sampling.resolve_colormap`).
+    background : sequence of 3 float, optional
+        The colour the renders are composited over (the pictures' background).
+    shading : bool
+        Shade the renders (headlight).
+    smoothness : float
+        ``λ`` (>= 0).
+
+    Raises
+    ------
+    TypeError, ValueError
+        For pictures of the wrong type, size or channel count or with values that are not
+        finite, an unknown loss, or negative weights.
+    """
+
+    def __init__(self, images, *, weight=1.0, loss="l2", colormap=None, background=None,
+                 shading=False, smoothness=0.0):
+        self.images = images
+        self.weight = check_real(weight, "image weight", ge=0.0)
+        if callable(loss):
+            self.loss = loss
+        else:
+            self.loss = validation.check_choice(loss, "loss", IMAGE_LOSSES)
+        self.colormap = colormap
+        self.background = background
+        self.shading = validation.check_flag(shading, "shading")
+        self.smoothness = check_real(smoothness, "smoothness", ge=0.0)
+        self.pictures = None
+
+    def bind(self, cameras, size=None):
+        """Check the pictures against the views (their count and each camera's size)."""
+        from .validation import real_array
+
+        imgs = self.images
+        arr = None
+        if isinstance(imgs, np.ndarray) or (not isinstance(imgs, (list, tuple))):
+            arr = real_array(imgs, "image_target", what="an (H, W, 3|4) image or one per view",
+                             finite=False)
+            imgs = list(arr) if arr.ndim == 4 else [arr]
+        pics = []
+        for i, img in enumerate(imgs):
+            pics.append(real_array(img, f"image_target[{i}]", what="an (H, W, 3|4) image",
+                                   finite=False))
+        if len(pics) == 1 and len(cameras) > 1:
+            pics = pics * len(cameras)
+        if len(pics) != len(cameras):
+            raise ValueError(f"image_target holds {len(pics)} images for {len(cameras)} views; "
+                             f"give one per view (or one for all)")
+        out = []
+        for i, (pic, cam) in enumerate(zip(pics, cameras)):
+            w, h = size if size is not None else cam.size
+            if pic.ndim != 3 or pic.shape[:2] != (h, w) or pic.shape[2] not in (3, 4):
+                raise ValueError(f"image_target[{i}] must be an (H, W, 3) or (H, W, 4) image "
+                                 f"of view {i}'s size (H, W) = ({h}, {w}), got shape "
+                                 f"{pic.shape}")
+            if not np.all(np.isfinite(pic)):
+                raise ValueError(f"image_target[{i}] must be finite; it holds "
+                                 f"{int(np.count_nonzero(~np.isfinite(pic)))} NaN or ±inf")
+            out.append(np.asarray(pic, dtype=np.float64))
+        self.pictures = out
+        return self
+
+    def loss_and_grad(self, image, v):
+        """``(loss, ∂loss/∂image)`` of view ``v``'s render ``image`` (``(H, W, 4)``); the
+        gradient has the picture's channels."""
+        pic = self.pictures[v]
+        img = np.asarray(image, dtype=np.float64)[..., :pic.shape[2]]
+        if callable(self.loss):
+            out = self.loss(img, pic)
+            try:
+                value, grad = out
+                value = float(np.asarray(value).item())
+            except (TypeError, ValueError) as exc:
+                raise TypeError(f"the image loss must return (value, gradient) with a scalar "
+                                f"value, got {describe(out)}") from exc
+            grad = np.asarray(grad, dtype=np.float64)
+            if grad.shape != img.shape or not np.all(np.isfinite(grad)):
+                raise ValueError(f"the image loss's gradient must be finite and of the "
+                                 f"image's shape {img.shape}, got {grad.shape}")
+            return value, grad
+        d = img - pic
+        n = d.size
+        if self.loss == "l2":
+            return float(np.sum(d * d)) / n, (2.0 / n) * d
+        return float(np.sum(np.abs(d))) / n, np.sign(d) / n
+
+    def smooth(self, a):
+        """``(λ·Σ (A[b+1] − A[b])², its gradient over A)`` (over the value axis for 2D)."""
+        a = np.asarray(a, dtype=np.float64)
+        if self.smoothness == 0.0:
+            return 0.0, np.zeros_like(a)
+        d = np.diff(a, axis=0)
+        g = np.zeros_like(a)
+        g[:-1] -= 2.0 * d
+        g[1:] += 2.0 * d
+        return self.smoothness * float(np.sum(d * d)), self.smoothness * g
+
+
 @dataclass
 class Energy:
     """The energy of one transfer function (paper eq. 8) and its parts.
@@ -262,9 +397,10 @@ class Energy:
     Attributes
     ----------
     total : float
-        ``E = β1·E_S + β2·E_V + β3·E_C``.
+        ``E = β1·E_S + β2·E_V + β3·E_C`` (``+ β_I·E_I`` with an image term).
     terms : dict
-        Unweighted terms ``{"S": E_S, "V": E_V, "C": E_C}``.
+        Unweighted terms ``{"S": E_S, "V": E_V, "C": E_C}`` (and ``"I": E_I`` with an image
+        term, whose renders are in ``info["images"]``).
     grad : ndarray of shape (P,) or None
         ``∂E/∂θ`` (``None`` when evaluated with ``gradient=None``).
     grad_terms : dict or None
@@ -334,9 +470,14 @@ class Energy:
 
     @property
     def weighted_terms(self) -> dict:
-        """``{"S": β1·E_S, "V": β2·E_V, "C": β3·E_C}``; they sum to :attr:`total`."""
+        """``{"S": β1·E_S, "V": β2·E_V, "C": β3·E_C}`` (and ``"I": β_I·E_I``); they sum to
+        :attr:`total`."""
         b1, b2, b3 = self.weights
-        return {"S": b1 * self.terms["S"], "V": b2 * self.terms["V"], "C": b3 * self.terms["C"]}
+        out = {"S": b1 * self.terms["S"], "V": b2 * self.terms["V"],
+               "C": b3 * self.terms["C"]}
+        if "I" in self.terms:
+            out["I"] = self.info.get("image_weight", 1.0) * self.terms["I"]
+        return out
 
     def __repr__(self):
         t = self.terms
@@ -433,6 +574,9 @@ class Objective:
         The visibility term (:func:`resolve_visibility_energy`).
     region : box, mask or a sequence of them, optional
         The screen region(s) the energy is measured on (:func:`view_regions`).
+    image_target : ImageTerm, image or sequence of images, optional
+        An image term ``β_I·E_I`` (:class:`ImageTerm`), with its exact gradient through the
+        image's adjoint; the backend needs ``render_gradient``.
     integration : {"sampled", "preintegrated", "quadratic"}
         Passed to the backend (:func:`vdtf.reference.visibility_histogram`).
 
@@ -447,7 +591,7 @@ class Objective:
     def __init__(self, volume, tf, camera, *, renderer="auto", sampling=None, target=None,
                  importance=None, weights=(0.5, 0.5, 1.0), bounds=None, fd_step=None,
                  visibility_target=None, fit="all", context="auto", view_weights=None,
-                 visibility_energy="auto", region=None, **options):
+                 visibility_energy="auto", region=None, image_target=None, **options):
         from .backend import as_backend
         from .sampling import Sampling
 
@@ -461,8 +605,13 @@ class Objective:
                             f"sampling=, region=, visibility_energy= and the fields of "
                             f"vdtf.Sampling: {', '.join(Sampling.fields())})")
         self.sampling = Sampling.merge(sampling, **options)
-        self.backend, self._owned = as_backend(
-            renderer, required=("visibility_histogram", "visibility_gradient"))
+        self.image_term = image_target
+        if image_target is not None and not isinstance(image_target, ImageTerm):
+            self.image_term = ImageTerm(image_target)
+        required = ("visibility_histogram", "visibility_gradient")
+        if self.image_term is not None:
+            required += ("render_gradient",)
+        self.backend, self._owned = as_backend(renderer, required=required)
         try:
             self._setup(tf, target, importance, weights, bounds, fd_step, visibility_target,
                         fit, context, visibility_energy, region)
@@ -482,7 +631,17 @@ class Objective:
         self.bins_2d = _bins_2d(tf, bins)
         self.bins = check_bins(bins) if self.bins_2d is None else int(np.prod(self.bins_2d))
         self.sampling = self.sampling.replace(bins=self.bins_2d or self.bins)
-        self.weights = check_weights(weights)
+        term = self.image_term
+        if term is not None:
+            from .sampling import resolve_colormap
+
+            term.bind(self.cameras, getattr(self.backend, "size", None))
+            # the colour table is held fixed: the start's where it would follow θ
+            term.colormap_fixed = resolve_colormap(term.colormap, tf, bins=self.bins_2d[0]
+                                                   if self.bins_2d else bins)
+        # with an image term of weight > 0 the paper's three weights may all be 0
+        zero = term is not None and term.weight > 0.0 and _all_zero(weights)
+        self.weights = (0.0, 0.0, 0.0) if zero else check_weights(weights)
         self.target = _table(target, self.bins_2d or self.bins, "target", tf)
         if target is not None and (self.target.min() < 0.0 or self.target.max() > 1.0):
             raise ValueError("target must hold opacities in [0, 1], got values in "
@@ -844,7 +1003,40 @@ class Objective:
             views = self._views(theta, tf_theta, False)
             e_v = float(sum(w * o.value for w, o in zip(self.view_weights, views)))
             e_c += float(sum(w * o.penalty for w, o in zip(self.view_weights, views)))
-        return b1 * e_s + b2 * e_v + b3 * e_c
+        total = b1 * e_s + b2 * e_v + b3 * e_c
+        if self.image_term is not None and self.image_term.weight > 0.0:
+            total += self.image_term.weight * self._image(tf_theta, False)[0]
+        return total
+
+    def _image(self, tf_theta, with_grad):
+        """``(E_I, ∂E_I/∂A (flat), the views' renders)`` of the image term."""
+        term = self.image_term
+        n = self.bins
+        value, g_a, images = 0.0, np.zeros(n), []
+        opts = dict(colormap=term.colormap_fixed, background=term.background,
+                    shading=term.shading)
+        for v, (w, cam) in enumerate(zip(self.view_weights, self.cameras)):
+            plan = self._plan_of(v).replace(region=None)
+            if with_grad:
+                seen = {}
+
+                def cotangent(img, v=v, seen=seen):
+                    seen["loss"], g = term.loss_and_grad(img, v)
+                    return g
+
+                rg = self._call(self.backend.render_gradient, tf_theta, cam, cotangent,
+                                sampling=plan, **opts)
+                value += w * seen["loss"]
+                g_a += w * np.asarray(rg.opacity, dtype=np.float64).ravel()
+                images.append(np.asarray(rg.image))
+            else:
+                img = np.asarray(self._call(self.backend.render, tf_theta, cam,
+                                            sampling=plan, **opts))
+                value += w * term.loss_and_grad(img, v)[0]
+                images.append(img)
+        a = self.opacity_table(tf_theta).reshape(self.bins_2d or (n,))
+        sv, sg = term.smooth(a)
+        return value + sv, g_a + sg.ravel(), images
 
     def __call__(self, theta=None, gradient="adjoint"):
         """The energy at ``θ`` (default: the transfer function's own parameters).
@@ -870,7 +1062,10 @@ class Objective:
         e_s = float(diff @ diff) / n
         e_c, g_c = self.constraint(theta)
         passes0 = self.passes
-        views = self._views(theta, tf_theta, gradient == "adjoint")
+        # E_V's and E_K's gradients only where they count (an image fit may weigh neither)
+        vgrad = gradient == "adjoint" and (b2 > 0.0 or (b3 > 0.0 and self.context_floor
+                                                       is not None))
+        views = self._views(theta, tf_theta, vgrad)
         vw = self.view_weights
 
         def mean(attr):
@@ -880,6 +1075,11 @@ class Objective:
         e_k = float(mean("penalty"))
         e_c += e_k
         total = b1 * e_s + b2 * e_v + b3 * e_c
+        term = self.image_term
+        e_i = gi_a = images = None
+        if term is not None:
+            e_i, gi_a, images = self._image(tf_theta, gradient == "adjoint")
+            total += term.weight * e_i
         grad = grad_terms = grad_opacity = None
         steps = None
         if gradient == "adjoint":
@@ -891,6 +1091,10 @@ class Objective:
             grad_terms = {k: np.where(self.free, g, 0.0) for k, g in grad_terms.items()}
             grad_opacity = b1 * dS_dA + b2 * gv_a + b3 * gk_a
             grad = b1 * grad_terms["S"] + b2 * grad_terms["V"] + b3 * grad_terms["C"]
+            if term is not None:
+                grad_terms["I"] = np.where(self.free, jac.T @ gi_a, 0.0)
+                grad_opacity = grad_opacity + term.weight * gi_a
+                grad = grad + term.weight * grad_terms["I"]
         elif gradient == "fd":
             steps = self.fd_steps(theta)
             grad = self._fd_gradient(theta, total, steps)
@@ -908,6 +1112,11 @@ class Objective:
             info["context"] = {"floor": self.context_floor, "protected": self._protected,
                                "penalty": e_k, "shares": np.array([o.shares for o in views])}
         info["regions"] = list(self.regions)
+        terms = {"S": e_s, "V": e_v, "C": e_c}
+        if term is not None:
+            terms["I"] = float(e_i)
+            info["images"] = images
+            info["image_weight"] = term.weight
         if steps is not None:
             info["fd_steps"] = steps
         plan = self.plans()[0]
@@ -919,7 +1128,7 @@ class Objective:
         if self.bins_2d is not None:  # the tables as (Nv, Ng)
             a = a.reshape(self.bins_2d)
             grad_opacity = None if grad_opacity is None else grad_opacity.reshape(self.bins_2d)
-        return Energy(total=float(total), terms={"S": e_s, "V": e_v, "C": e_c}, grad=grad,
+        return Energy(total=float(total), terms=terms, grad=grad,
                       histogram=hists if self.several else hists[0], opacity=a,
                       target=self._bin_arg(self.target),
                       importance=self._bin_arg(self.importance), params=theta,
@@ -961,7 +1170,8 @@ class Objective:
 def evaluate(volume, tf, camera, *, renderer="auto", sampling=None, target=None,
              importance=None, weights=(0.5, 0.5, 1.0), bounds=None, gradient="adjoint",
              fd_step=None, visibility_target=None, fit="all", context="auto",
-             view_weights=None, visibility_energy="auto", region=None, **options):
+             view_weights=None, visibility_energy="auto", region=None, image_target=None,
+             **options):
     """The energy of ``tf`` (paper eq. 8), its terms and its gradient.
 
     Parameters
@@ -998,6 +1208,10 @@ def evaluate(volume, tf, camera, *, renderer="auto", sampling=None, target=None,
         ``(H, W)`` mask for every view, or one per view (a sequence of ``V`` regions, ``None``
         for a whole image, or a ``(V, H, W)`` mask array); see :func:`view_regions`. Replaces
         ``sampling.region``.
+    image_target : ImageTerm, image or sequence of images, optional
+        Adds ``β_I·E_I`` (:class:`ImageTerm`): the mean loss between each view's render and a
+        picture, with its gradient by the image's adjoint; ``terms["I"]`` and
+        ``info["images"]`` (the renders).
     weights : sequence of 3 floats
         ``(β1, β2, β3)``: finite, ``>= 0`` and not all zero.
     bounds : optional
@@ -1081,5 +1295,5 @@ def evaluate(volume, tf, camera, *, renderer="auto", sampling=None, target=None,
                    importance=importance, weights=weights, bounds=bounds, fd_step=fd_step,
                    visibility_target=visibility_target, fit=fit, context=context,
                    view_weights=view_weights, visibility_energy=visibility_energy,
-                   region=region, **options) as obj:
+                   region=region, image_target=image_target, **options) as obj:
         return obj(tf.params, gradient=gradient)

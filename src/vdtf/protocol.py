@@ -377,8 +377,10 @@ class BackendBase:
         volume, tf, camera, sampling, colormap, background, shading
             As :meth:`render` (1D or 2D ``tf``; under ``slices="auto"`` the plan an image of
             this call gets).
-        cotangent : array_like, shape (H, W, 4) or (H, W, 3)
-            ``∂L/∂image`` for the image's size; an RGB one weighs the colour only.
+        cotangent : array_like, shape (H, W, 4) or (H, W, 3), or callable
+            ``∂L/∂image`` for the image's size (an RGB one weighs the colour only), or a
+            function that takes the image (float64 ``(H, W, 4)``) and returns it: a loss's
+            gradient at the image the forward pass makes, with no pass more on the GPU.
         **options
             Fields of :class:`vdtf.Sampling`.
 
@@ -388,7 +390,10 @@ class BackendBase:
             ``image``, ``value`` (``⟨cotangent, image⟩``), ``opacity`` (``∂/∂A`` per bin),
             ``colors`` (``∂/∂C`` per bin of the colour table), ``params`` (``∂/∂θ`` of the
             transfer function's parameters, ``None`` for a table) and ``colormap``
-            (``∂/∂`` an ``(M, 3)`` colour map array, ``None`` for a name).
+            (``∂/∂`` an ``(M, 3)`` colour map array, ``None`` for a name). The colour table
+            is held at its value for the call: where it comes from ``θ`` itself (a mixture's
+            categorical table, :func:`vdtf.sampling.resolve_colormap`), ``params`` leaves that
+            dependence out (pass ``colormap=`` to fix it explicitly).
 
         Raises
         ------
@@ -405,7 +410,7 @@ class BackendBase:
         >>> cam = vdtf.Camera.orbit(size=(8, 8))
         >>> r = vdtf.ReferenceRenderer()
         >>> g = r.render_gradient(vol, tf, cam, np.ones((8, 8, 4)), slices=16, bins=32)
-        >>> g.params.shape == tf.params.shape, np.isclose(g.value, g.image.sum())
+        >>> g.params.shape == tf.params.shape, bool(np.isclose(g.value, g.image.sum()))
         (True, True)
         """
         from .adjoint import ImageGradient, colormap_vjp

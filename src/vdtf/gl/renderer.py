@@ -671,8 +671,6 @@ class Renderer(BackendBase):
             defines["SHADING"] = 1
             tex.gradient_texture(volume)
         w, h = prep.size
-        g_rgb, g_a = image_cotangent(cotangent, (w, h), bg)
-        cot = np.concatenate([g_rgb, g_a[:, None]], axis=1).reshape(h, w, 4)[::-1]
         bins = prep.bins
         t0 = time.perf_counter()
         fwd = self._compute(tex, prep, defines, color=colours, weights=np.zeros(bins),
@@ -680,6 +678,10 @@ class Renderer(BackendBase):
         img = np.array(fwd["image"], dtype=np.float64)
         if bg is not None:
             img[..., :3] += (1.0 - img[..., 3:4]) * bg
+        if callable(cotangent):  # a loss's gradient at the image just made
+            cotangent = cotangent(img.copy())
+        g_rgb, g_a = image_cotangent(cotangent, (w, h), bg)
+        cot = np.concatenate([g_rgb, g_a[:, None]], axis=1).reshape(h, w, 4)[::-1]
         adj = {"w": np.zeros(bins), "dtau": dtau_dopacity(prep.opacity),
                "cotangent": cot.reshape(-1, 4)}
         back = self._compute(tex, prep, defines, color=colours, adjoint=adj,

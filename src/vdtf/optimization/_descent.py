@@ -11,13 +11,18 @@ from ._problem import finite, nothing_visible
 __all__ = ["descent", "energy_scale", "projected_gradient"]
 
 
-def energy_scale(weights):
+def energy_scale(weights, energy=None):
     """The size of an O(1) change of the energy: ``max(β1, β2)`` (``β3`` when both are 0).
 
     ``E_S`` and ``E_V`` are O(1) wherever the parameters are; ``E_C`` vanishes inside the bounds,
-    so its weight does not set the scale."""
+    so its weight does not set the scale. With all three 0 (an image fit, :func:`vdtf.fit_images`)
+    the scale is the image term's value at the start ``energy`` (its loss sets what a small
+    change is), 1 if that is 0."""
     b1, b2, b3 = weights
-    return max(b1, b2) if max(b1, b2) > 0 else b3
+    scale = max(b1, b2) if max(b1, b2) > 0 else b3
+    if scale == 0.0 and energy is not None and "I" in energy.terms:
+        scale = energy.info.get("image_weight", 1.0) * energy.terms["I"]
+    return scale if scale > 0.0 else 1.0
 
 
 def projected_gradient(x, g, lo, hi):
@@ -41,12 +46,12 @@ def descent(run, x0, method, opts):
     prob = run.problem
     obj = run.obj
     lo, hi = prob.domain
-    fscale = energy_scale(obj.weights)
+    e = run.energy(x0)
+    x = e.x
+    fscale = energy_scale(obj.weights, e.energy)
     gtol = opts["gtol"] * fscale
     ftol = opts["ftol"]
     cg = method == "cg"
-    e = run.energy(x0)
-    x = e.x
 
     def scales(e):
         return prob.scales(e) if opts["scaling"] else np.ones(x.size)

@@ -82,7 +82,7 @@ def optimize(volume, tf0, camera, *, renderer="auto", sampling=None, target=None
              importance=None, weights=(0.5, 0.5, 1.0), bounds=None, method="cg",
              gradient="adjoint", callback=None, options=None, visibility_target=None, fit="all",
              context="auto", view_weights=None, hard_bounds=True, visibility_energy="auto",
-             region=None, **sampling_options):
+             region=None, image_target=None, **sampling_options):
     """Fit the transfer function's parameters by minimizing the energy of paper eq. 8.
 
     Parameters
@@ -116,7 +116,12 @@ def optimize(volume, tf0, camera, *, renderer="auto", sampling=None, target=None
         target are measured on the region's rays only (one region for every view, or one per
         view; :func:`vdtf.energy.view_regions`), with the exact adjoint.
     weights : sequence of 3 floats
-        ``(β1, β2, β3)`` of E_S, E_V, E_C.
+        ``(β1, β2, β3)`` of E_S, E_V, E_C (all 0 is allowed with an image term).
+    image_target : ImageTerm, image or sequence of images, optional
+        An image term ``β_I·E_I`` (:class:`vdtf.energy.ImageTerm`: its pictures, weight,
+        loss, colour map, background, shading and smoothness; an image or a list of them
+        gives the defaults): the renders of the views stay close to these pictures while the
+        other terms ask for visibility. :func:`vdtf.fit_images` fits with this term alone.
     bounds : optional
         ``[θmin, θmax]``, as in :func:`vdtf.energy.evaluate`; default from the start
         (:func:`vdtf.energy.start_bounds`: each bell keeps its place, ``μ⁰ ± σ⁰``, and its
@@ -261,7 +266,7 @@ def optimize(volume, tf0, camera, *, renderer="auto", sampling=None, target=None
                    fd_step=opts["fd_step"], visibility_target=visibility_target, fit=fit,
                    context=context, view_weights=view_weights,
                    visibility_energy=visibility_energy, region=region,
-                   **sampling_options) as obj:
+                   image_target=image_target, **sampling_options) as obj:
         return _run(obj, method, name, own, scipy_method, gradient, callback, opts,
                     user_options, hard_bounds)
 

@@ -39,8 +39,9 @@ def render_gradient(volume, tf, camera, cotangent, *, slices=256, colormap=None,
     shading, min_transmittance, integration, substeps
         As :func:`vdtf.reference.render` (``bins`` a pair or ``tf`` 2D: the 2D render of
         :func:`vdtf.reference.render_2d`, sampled integration only).
-    cotangent : array_like, shape (H, W, 4) or (H, W, 3)
-        ``G = ∂L/∂image`` (RGB only: the colour).
+    cotangent : array_like, shape (H, W, 4) or (H, W, 3), or callable
+        ``G = ∂L/∂image`` (RGB only: the colour), or a function of the image (float64
+        ``(H, W, 4)``) that returns it (a loss's gradient at the image it is about to get).
 
     Returns
     -------
@@ -76,9 +77,12 @@ def render_gradient(volume, tf, camera, cotangent, *, slices=256, colormap=None,
             return _stream(volume, plan, nbins, interpolation, prep, geometry=True)
 
     w, h = plan.camera.size
-    g_rgb, g_a = image_cotangent(cotangent, (w, h), bg)
     grad_field = voxel_reader(volume, "gradient") if shading else None
     t0 = time.perf_counter()
+    if callable(cotangent):  # the image first (one sweep more), then the cotangent at it
+        cotangent = cotangent(_image(volume, plan, stream, colours, ext, stop, shading,
+                                     grad_field, interpolation, bg, (w, h)))
+    g_rgb, g_a = image_cotangent(cotangent, (w, h), bg)
 
     def weighted(item, T):
         """The item (after early termination) with each sample's shading and weight."""
@@ -146,3 +150,30 @@ def render_gradient(volume, tf, camera, cotangent, *, slices=256, colormap=None,
         info["bins"] = (nv, ng)
         return img, value, g_op.reshape(nv, ng), g_col.reshape(nv, ng, 3).sum(axis=1), info
     return img, value, g_op, g_col, info
+
+
+def _image(volume, plan, stream, colours, ext, stop, shading, grad_field, interpolation, bg,
+           size):
+    """The image of one front-to-back sweep over ``stream()`` (as :func:`render`)."""
+    w, h = size
+    T = np.ones(w * h)
+    alpha = np.zeros(w * h)
+    rgb = np.zeros((w * h, 3))
+    for item in stream():
+        if stop > 0.0 and item[0].size:
+            go = T[item[0]] > stop
+            item = tuple(x[go] for x in item)
+        pix, b, r = item[:3]
+        if pix.size == 0:
+            continue
+        s = (shading_factor(_interpolate(volume, item[3], interpolation, grad_field), -item[4])
+             if shading else 1.0)
+        e = ext[b] * r
+        c = T[pix] * -np.expm1(-e)
+        T[pix] *= np.exp(-e)
+        alpha[pix] += c
+        rgb[pix] += (c * s)[:, None] * colours[b]
+    img = np.concatenate([rgb, alpha[:, None]], axis=1).reshape(h, w, 4)
+    if bg is not None:
+        img[..., :3] += (1.0 - img[..., 3:4]) * bg
+    return img
