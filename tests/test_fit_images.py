@@ -35,12 +35,10 @@ def test_image_term_gradient_is_the_central_difference(loss):
 
 
 def test_the_image_term_is_zero_at_the_pictures_transfer_function():
-    one = ImageTerm(pictures()[0][None], background=WHITE)
-    with Objective(VOL, TRUE, CAMS, renderer="reference", image_target=one,
-                   weights=(0, 0, 0), context=None, **KW) as obj:
-        # one picture for both views: view 0 matches exactly (E_I of it is 0), view 1 not
-        e = obj()
-    assert e.terms["I"] > 1e-3
+    # the start's renders are far from the pictures; the truth's are the pictures
+    with Objective(VOL, START, CAMS, renderer="reference", weights=(0, 0, 0), context=None,
+                   image_target=ImageTerm(pictures(), background=WHITE), **KW) as obj:
+        assert obj().terms["I"] > 1e-3
     both = ImageTerm(pictures(), background=WHITE)
     with Objective(VOL, TRUE, CAMS, renderer="reference", image_target=both,
                    weights=(0, 0, 0), context=None, **KW) as obj:
