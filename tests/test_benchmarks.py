@@ -208,3 +208,17 @@ def test_large_volume_runs_every_case_at_toy_size(tmp_path, gl_context):
     zarr_row = next(r for r in mem if r["case"] == "zarr")
     assert int(zarr_row["bricks"]) > 1 and float(zarr_row["rel_l1"]) <= 1e-5
     assert (tmp_path / "large_volume_speed.png").stat().st_size > 1000
+
+
+def test_fit_images_benchmark_runs_at_toy_size(tmp_path, gl_context):
+    # DiffDVR's protocol at toy size: every method lowers the loss; CG's fit brings the
+    # held-out views' RMSE down
+    text = _run("fit_images.py", "--toy", "--output", str(tmp_path))
+    assert "the image's adjoint takes" in text
+    with open(tmp_path / "fit_images.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["method"] for r in rows} == {"cg", "sd", "L-BFGS-B"}
+    assert all(float(r["loss"]) < float(r["loss_start"]) for r in rows)
+    cg = next(r for r in rows if r["method"] == "cg")
+    assert float(cg["heldout_ratio"]) < 0.5
+    assert (tmp_path / "fit_images_tooth.png").stat().st_size > 1000
