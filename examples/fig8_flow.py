@@ -77,7 +77,8 @@ def main(argv=None):
     res_b = vdtf.optimize(vol, user, cam, **opts)
     panels.append({"image": engine.render(vol, res_b.tf, cam, **kw), "vh": res_b.histogram,
                    "tf": res_b.tf, "target": user, "title": "(b) optimized (importance = O)"})
-    res_c = vdtf.optimize(vol, user, cam, importance=shifted, **opts)
+    # the paper's linear E_V (eq. 6): with importance= the default is its log (optimization.md)
+    res_c = vdtf.optimize(vol, user, cam, importance=shifted, visibility_energy="paper", **opts)
     panels.append({"image": engine.render(vol, res_c.tf, cam, **kw), "vh": res_c.histogram,
                    "tf": res_c.tf, "target": user,
                    "title": "(c) optimized, importance shifted to slower speeds"})

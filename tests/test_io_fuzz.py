@@ -1059,8 +1059,6 @@ def test_the_command_line_reports_bad_files_in_one_line(child, tmp_path):
         assert name in err and "Traceback" not in err, err
 
 
-@pytest.mark.xfail(reason="vdtf.cli._load_tf parses --tf with json.loads itself and lets its "
-                          "RecursionError through (exit status 1, not 2)", strict=False)
 def test_the_command_line_reports_deeply_nested_tf_json_in_one_line(child, tmp_path):
     good = tmp_path / "good.npy"
     np.save(good, np.arange(4 * 4 * 4, dtype=np.uint8).reshape(4, 4, 4))

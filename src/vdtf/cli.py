@@ -268,10 +268,12 @@ def _load_tf(path, volume):
         raise FileNotFoundError(f"--tf file {str(p)!r} does not exist")
     from .transfer2d import TransferFunction2D, types_2d
 
-    try:
-        kind = json.loads(p.read_text(encoding="utf-8")).get("type")
-    except (ValueError, AttributeError, UnicodeDecodeError):
-        kind = None              # TransferFunction.load reports what is wrong
+    kind = None
+    if p.stat().st_size <= 16 * 2**20:  # a larger one is refused by TransferFunction.load
+        try:
+            kind = json.loads(p.read_text(encoding="utf-8")).get("type")
+        except (ValueError, AttributeError, UnicodeDecodeError, RecursionError):
+            kind = None          # TransferFunction.load reports what is wrong
     try:
         if kind in types_2d():
             return TransferFunction2D.load(p)
