@@ -36,7 +36,8 @@ class OptimizeResult(scipy.optimize.OptimizeResult):
     tf : TransferFunction
         The transfer function with parameters ``x``.
     terms : dict
-        Unweighted ``{"S": E_S, "V": E_V, "C": E_C}`` at ``x``.
+        Unweighted ``{"S": E_S, "V": E_V, "C": E_C}`` at ``x`` (and ``"I": E_I`` with an image
+        term, :class:`vdtf.energy.ImageTerm`).
     histogram : VisibilityHistogram or list of VisibilityHistogram
         The VH under ``tf``; one per view when the camera was a sequence.
     shares : ndarray of shape (K,) or None
