@@ -410,7 +410,8 @@ class Energy:
         ``∂(β1·E_S + β2·E_V)/∂A[b]`` (adjoint only): the gradient with respect to the opacity
         table, before the chain rule.
     histogram : VisibilityHistogram or list of VisibilityHistogram
-        The VH under ``A(θ)``; one per view when the camera was a sequence.
+        The VH under ``A(θ)``; one per view when the camera was a sequence (``None`` for an
+        image term alone, ``β2 = 0`` without a context term: no VH is computed then).
     opacity : ndarray of shape (N,)
         The fitted opacity table ``A``.
     target, importance : ndarray of shape (N,)
@@ -979,6 +980,19 @@ class Objective:
                 out.gk_t = shares_vjp(tf_theta, vhn_2d, u)
         return out
 
+    def _blank_views(self):
+        """Views with no visibility term (an image fit that weighs neither E_V nor E_K): zero
+        terms and gradients, no histogram."""
+        out = []
+        for _ in self.cameras:
+            o = _View()
+            o.value = o.penalty = o.visibility = 0.0
+            o.gv_a, o.gk_a = np.zeros(self.bins), np.zeros(self.bins)
+            o.gv_t, o.gk_t = np.zeros(self.n_params), np.zeros(self.n_params)
+            o.hist = o.vhn = o.shares = o.important = None
+            out.append(o)
+        return out
+
     def _views(self, theta, tf_theta, with_grad):
         """Every view's :class:`_View`; fixes the context bells on the first call."""
         at_start = np.array_equal(theta, self.tf.params)
@@ -1062,10 +1076,14 @@ class Objective:
         e_s = float(diff @ diff) / n
         e_c, g_c = self.constraint(theta)
         passes0 = self.passes
-        # E_V's and E_K's gradients only where they count (an image fit may weigh neither)
+        # E_V's and E_K's gradients only where they count; an image fit that weighs neither
+        # (fit_images) takes no visibility histogram at all
         vgrad = gradient == "adjoint" and (b2 > 0.0 or (b3 > 0.0 and self.context_floor
                                                        is not None))
-        views = self._views(theta, tf_theta, vgrad)
+        image_only = (self.image_term is not None and b2 == 0.0
+                      and self.context_floor is None)
+        views = (self._blank_views() if image_only
+                 else self._views(theta, tf_theta, vgrad))
         vw = self.view_weights
 
         def mean(attr):
@@ -1100,8 +1118,8 @@ class Objective:
             grad = self._fd_gradient(theta, total, steps)
         self.nfev += 1
         hists = [o.hist for o in views]
-        shares = mean("shares") if self.mixture else None
-        samples = [h.info.get("samples") for h in hists]
+        shares = mean("shares") if self.mixture and not image_only else None
+        samples = [None if h is None else h.info.get("samples") for h in hists]
         info = {"passes": self.passes - passes0, "time": time.perf_counter() - t0,
                 "samples": None if any(s is None for s in samples) else int(sum(samples))}
         if self.several:
@@ -1134,9 +1152,11 @@ class Objective:
                       importance=self._bin_arg(self.importance), params=theta,
                       tf=tf_theta, weights=self.weights, bounds=self.bounds,
                       gradient=gradient, visibility=float(mean("visibility")),
-                      visible=any(h.total > 0.0 for h in hists), grad_terms=grad_terms,
+                      visible=(any(float(np.max(np.asarray(i)[..., 3])) > 0.0 for i in images)
+                               if image_only else any(h.total > 0.0 for h in hists)),
+                      grad_terms=grad_terms,
                       grad_opacity=grad_opacity, info=info, shares=shares,
-                      important_share=(None if self.unit_importance is None
+                      important_share=(None if self.unit_importance is None or image_only
                                        else float(mean("important"))),
                       visibility_energy=self.visibility_energy)
 

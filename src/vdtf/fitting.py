@@ -118,7 +118,8 @@ def fit_images(volume, tf0, cameras, images, *, loss="l2", fit="all", colormap="
     -------
     OptimizeResult
         As :func:`vdtf.optimize` (``fun`` the image loss, ``terms["I"]``, ``history``,
-        ``passes``, ``backend``), plus ``colormap`` (the colour table used, ``(N, 3)`` with
+        ``passes``, ``backend``; no visibility histogram is computed, so ``histogram`` and
+        ``shares`` are ``None``), plus ``colormap`` (the colour table used, ``(N, 3)`` with
         ``"free"``), ``images`` (the final renders) and ``image_loss`` (the loss per view).
 
     Raises
