@@ -2,8 +2,8 @@
 
 ``examples/editor.ipynb`` is served by Voilà on 127.0.0.1 (a free port) and opened in Debian's
 Chromium (``/usr/bin/chromium``, or ``$VDTF_CHROMIUM``) through Playwright; nothing downloads a
-browser. The test moves a transfer-function slider, drags a region on the image, clears it and
-presses "Optimize", and checks that the image and the VH change, that the region's VH is shown,
+browser. The test moves a transfer-function slider, drags a region on the image, clears it,
+presses "Optimize", then drags a region again and presses "Optimize for region", and checks that the image and the VH change, that the region's VH is shown,
 that the progress bar ends full and that the browser console and the kernel report no error. The screenshots are kept under ``test-artifacts/browser/``
 (printed; ignored by git). Every request for another host is answered in the browser (an empty
 style sheet for Voilà's font link) and never leaves the machine.
@@ -203,6 +203,32 @@ def test_editor_in_a_browser(served):
             bar = page.locator(".vdtf-progress .progress-bar")
             assert "success" in (bar.get_attribute("class") or ""), bar.get_attribute("class")
             page.screenshot(path=ARTIFACTS / "4-optimized.png", full_page=True)
+
+            # 5. "Optimize for region": off without a region, on after a drag, and it runs
+            #    the optimizer on the region's rays
+            button = page.locator(".vdtf-optimize-region button, button.vdtf-optimize-region")
+            assert button.first.is_disabled(), "'Optimize for region' is on without a region"
+            src_vh = _src(page, VH)
+            page.locator(IMAGE).scroll_into_view_if_needed()   # clicking "Optimize" scrolled
+            ibox = page.locator(IMAGE).bounding_box()
+            x0, y0 = ibox["x"] + 0.3 * ibox["width"], ibox["y"] + 0.25 * ibox["height"]
+            page.mouse.move(x0, y0)
+            page.mouse.down()
+            page.mouse.move(x0 + 0.3 * ibox["width"], y0 + 0.3 * ibox["height"], steps=8)
+            page.mouse.up()
+            _changed(page, VH, src_vh)
+            page.wait_for_function("() => document.querySelector('.vdtf-status')"
+                                   ".innerText.includes('region (')", timeout=20000)
+            page.wait_for_function("() => { const b = document.querySelector("
+                                   "'.vdtf-optimize-region'); return b && !b.disabled; }",
+                                   timeout=20000)
+            before = page.locator(".vdtf-status").inner_text()
+            button.first.click()
+            page.wait_for_function("(old) => { const t = document.querySelector("
+                                   "'.vdtf-status').innerText; return t !== old && "
+                                   "t.includes('optimized (cg'); }", arg=before,
+                                   timeout=40000)
+            page.screenshot(path=ARTIFACTS / "5-region-optimized.png", full_page=True)
             # the server's log of the session, read before the browser goes: closing it while
             # the kernel still writes to its websocket makes Tornado log a WebSocketClosedError
             # of its own, which says nothing about the editor
@@ -215,5 +241,6 @@ def test_editor_in_a_browser(served):
     assert not [u for u in blocked if "fontawesome" not in u], \
         f"the page asked for other hosts: {blocked}"
     assert "Traceback" not in log, log[-3000:]
-    for name in ("0-loaded", "1-slider", "2-region", "3-cleared", "4-optimized"):
+    for name in ("0-loaded", "1-slider", "2-region", "3-cleared", "4-optimized",
+                 "5-region-optimized"):
         assert (ARTIFACTS / f"{name}.png").stat().st_size > 1000
