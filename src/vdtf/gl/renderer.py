@@ -543,23 +543,15 @@ class Renderer(BackendBase):
         filter's weights may have only 8 fractional bits, so the image can differ from the
         reference's in samples near bin edges. ``"shader"`` interpolates exactly as the
         reference and as every histogram pass does."""
-        from ..transfer import colormap_table
-
         filtering = check_filtering(filtering)
         stop = check_min_transmittance(s.min_transmittance)
-        shading = check_flag(shading, "shading")
         if s.is_2d(tf):
             check_choice(method, "method (of a 2D render)", ("auto", "compute"))
-            prep, tex, defines = self._prepare_2d(volume, tf, camera, s, region=False,
-                                                  extra=12 * shading)
-            nv, ng = prep.bins_2d
-            colours = np.repeat(colormap_table(colormap, nv)[:, None, :], ng,
-                                axis=1).reshape(nv * ng, 3)
         else:
             check_choice(method, "method", RENDER_METHODS)
-            prep, tex, defines = self._prepare(volume, tf, camera, s, region=False,
-                                               extra=12 * shading)
-            colours = colormap_table(colormap, prep.bins)
+        prep, tex, defines, colours = self._prepare_image(volume, tf, camera, s, colormap,
+                                                          shading)
+        if prep.bins_2d is None:
             method = self._bricked_method(tex, "compute" if method == "auto" else method,
                                           method, "method")
         w, h = prep.size
@@ -567,9 +559,6 @@ class Renderer(BackendBase):
             if tex.filtered_texture(volume) is not None:
                 defines["HW_FILTER"] = 1
                 defines["FILTER_PAIRS"] = int(tex.filter_pairs)
-        if shading:
-            defines["SHADING"] = 1
-            tex.gradient_texture(volume)
         skip = self._skip_flags(prep, tex, s.skip_threshold) if prep.bins_2d is None else None
         if method in ("auto", "compute"):
             img = self._compute(tex, prep, defines, color=colours, min_transmittance=stop,
@@ -583,6 +572,29 @@ class Renderer(BackendBase):
             bg = check_background(background).astype(np.float32)
             img[..., :3] += (1.0 - img[..., 3:4]) * bg
         return img
+
+    def _prepare_image(self, volume, tf, camera, s, colormap, shading):
+        """:meth:`_prepare` (or :meth:`_prepare_2d`) of an image pass: every pixel, the
+        shading gradient counted in the budget and made where ``shading`` asks for it, and the
+        colour table over the flat bins (2D: each value bin's colour for all its gradient
+        bins); ``(prep, textures, defines, colours)``."""
+        from ..transfer import colormap_table
+
+        shading = check_flag(shading, "shading")
+        if s.is_2d(tf):
+            prep, tex, defines = self._prepare_2d(volume, tf, camera, s, region=False,
+                                                  extra=12 * shading)
+            nv, ng = prep.bins_2d
+            colours = np.repeat(colormap_table(colormap, nv)[:, None, :], ng,
+                                axis=1).reshape(nv * ng, 3)
+        else:
+            prep, tex, defines = self._prepare(volume, tf, camera, s, region=False,
+                                               extra=12 * shading)
+            colours = colormap_table(colormap, prep.bins)
+        if shading:
+            defines["SHADING"] = 1
+            tex.gradient_texture(volume)
+        return prep, tex, defines, colours
 
     @_current
     def _transmittance(self, volume, tf, camera, s):
@@ -651,25 +663,12 @@ class Renderer(BackendBase):
         histograms of the opacity and the colour table, summed in float64 (docs/design.md §4,
         "The image's adjoint")."""
         from ..adjoint import image_cotangent
-        from ..transfer import colormap_table
 
         stop = check_min_transmittance(s.min_transmittance)
-        shading = check_flag(shading, "shading")
         bg = None if background is None else check_background(background)
-        two_d = s.is_2d(tf)
-        if two_d:
-            prep, tex, defines = self._prepare_2d(volume, tf, camera, s, region=False,
-                                                  extra=12 * shading)
-            nv, ng = prep.bins_2d
-            colours = np.repeat(colormap_table(colormap, nv)[:, None, :], ng,
-                                axis=1).reshape(nv * ng, 3)
-        else:
-            prep, tex, defines = self._prepare(volume, tf, camera, s, region=False,
-                                               extra=12 * shading)
-            colours = colormap_table(colormap, prep.bins)
-        if shading:
-            defines["SHADING"] = 1
-            tex.gradient_texture(volume)
+        prep, tex, defines, colours = self._prepare_image(volume, tf, camera, s, colormap,
+                                                          shading)
+        two_d = prep.bins_2d is not None
         w, h = prep.size
         bins = prep.bins
         t0 = time.perf_counter()
@@ -693,7 +692,7 @@ class Renderer(BackendBase):
         info["bricks"] = brick_count(tex)
         g_op, g_col = back["grad"], back["gcol"]
         if two_d:
-            info["bins"] = prep.bins_2d
+            nv, ng = info["bins"] = prep.bins_2d
             return (img.astype(np.float32), value, g_op.reshape(nv, ng),
                     g_col.reshape(nv, ng, 3).sum(axis=1), info)
         return img.astype(np.float32), value, g_op, g_col, info
