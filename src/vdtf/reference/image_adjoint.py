@@ -20,7 +20,7 @@ import numpy as np
 from ..adjoint import dtau_dopacity, image_cotangent
 from ..sampling import check_background, check_flag, check_min_transmittance, resolve_colormap
 from ..shading import shading_factor
-from .forward import _info, _setup
+from .forward import _forward, _info, _setup
 from .geometry import _interpolate, _stream
 from .voxels import voxel_reader
 
@@ -80,8 +80,10 @@ def render_gradient(volume, tf, camera, cotangent, *, slices=256, colormap=None,
     grad_field = voxel_reader(volume, "gradient") if shading else None
     t0 = time.perf_counter()
     if callable(cotangent):  # the image first (one sweep more), then the cotangent at it
-        cotangent = cotangent(_image(volume, plan, stream, colours, ext, stop, shading,
-                                     grad_field, interpolation, bg, (w, h)))
+        _, alpha, rgb, _, _ = _forward(volume, plan, nbins, interpolation, ext,
+                                       colours=colours, shading=shading,
+                                       min_transmittance=stop, stream=stream())
+        cotangent = cotangent(_compose(rgb, alpha, (w, h), bg))
     g_rgb, g_a = image_cotangent(cotangent, (w, h), bg)
 
     def weighted(item, T):
@@ -140,9 +142,7 @@ def render_gradient(volume, tf, camera, cotangent, *, slices=256, colormap=None,
         cs = (c * s)[:, None] * g_rgb[pix]
         for ch in range(3):
             g_col[:, ch] += np.bincount(b, weights=cs[:, ch], minlength=nbins)
-    img = np.concatenate([rgb, alpha[:, None]], axis=1).reshape(h, w, 4)
-    if bg is not None:
-        img[..., :3] += (1.0 - img[..., 3:4]) * bg
+    img = _compose(rgb, alpha, (w, h), bg)
     g = np.asarray(cotangent, dtype=np.float64)
     value = float((g * img[..., :g.shape[2]]).sum())
     info = _info(prep, count, time.perf_counter() - t0)
@@ -152,27 +152,10 @@ def render_gradient(volume, tf, camera, cotangent, *, slices=256, colormap=None,
     return img, value, g_op, g_col, info
 
 
-def _image(volume, plan, stream, colours, ext, stop, shading, grad_field, interpolation, bg,
-           size):
-    """The image of one front-to-back sweep over ``stream()`` (as :func:`render`)."""
+
+def _compose(rgb, alpha, size, bg):
+    """The ``(H, W, 4)`` image of a sweep's ``rgb`` and ``alpha``, over ``bg`` if given."""
     w, h = size
-    T = np.ones(w * h)
-    alpha = np.zeros(w * h)
-    rgb = np.zeros((w * h, 3))
-    for item in stream():
-        if stop > 0.0 and item[0].size:
-            go = T[item[0]] > stop
-            item = tuple(x[go] for x in item)
-        pix, b, r = item[:3]
-        if pix.size == 0:
-            continue
-        s = (shading_factor(_interpolate(volume, item[3], interpolation, grad_field), -item[4])
-             if shading else 1.0)
-        e = ext[b] * r
-        c = T[pix] * -np.expm1(-e)
-        T[pix] *= np.exp(-e)
-        alpha[pix] += c
-        rgb[pix] += (c * s)[:, None] * colours[b]
     img = np.concatenate([rgb, alpha[:, None]], axis=1).reshape(h, w, 4)
     if bg is not None:
         img[..., :3] += (1.0 - img[..., 3:4]) * bg
