@@ -320,10 +320,17 @@ class ImageTerm:
         self.shading = validation.check_flag(shading, "shading")
         self.smoothness = check_real(smoothness, "smoothness", ge=0.0)
         self.pictures = None
+        self.colormap_fixed = colormap
 
-    def bind(self, cameras, size=None):
-        """Check the pictures against the views (their count and each camera's size)."""
+    def bind(self, cameras, size=None, *, tf=None, bins=None):
+        """Check the pictures against the views (their count and each camera's size), and
+        fix the renders' colour map: :attr:`colormap`, else ``tf``'s at the start over
+        ``bins`` (:func:`vdtf.sampling.resolve_colormap`), held as θ moves."""
+        from .sampling import resolve_colormap
         from .validation import real_array
+
+        if tf is not None:
+            self.colormap_fixed = resolve_colormap(self.colormap, tf, bins=bins)
 
         imgs = self.images
         arr = None
@@ -634,12 +641,8 @@ class Objective:
         self.sampling = self.sampling.replace(bins=self.bins_2d or self.bins)
         term = self.image_term
         if term is not None:
-            from .sampling import resolve_colormap
-
-            term.bind(self.cameras, getattr(self.backend, "size", None))
-            # the colour table is held fixed: the start's where it would follow θ
-            term.colormap_fixed = resolve_colormap(term.colormap, tf, bins=self.bins_2d[0]
-                                                   if self.bins_2d else bins)
+            term.bind(self.cameras, getattr(self.backend, "size", None), tf=tf,
+                      bins=self.bins_2d[0] if self.bins_2d else bins)
         # with an image term of weight > 0 the paper's three weights may all be 0
         zero = term is not None and term.weight > 0.0 and _all_zero(weights)
         self.weights = (0.0, 0.0, 0.0) if zero else check_weights(weights)
