@@ -113,6 +113,22 @@ def _changed(page, selector, old, timeout=20000):
         arg=[selector, old], timeout=timeout)
 
 
+def _drag_region(page, start, size):
+    """Drag a rectangle on the image from ``start`` (fractions of its width and height) over
+    ``size`` of it, and wait for the region's VH and status line; the start in pixels."""
+    src_vh = _src(page, VH)
+    ibox = page.locator(IMAGE).bounding_box()
+    x0, y0 = ibox["x"] + start[0] * ibox["width"], ibox["y"] + start[1] * ibox["height"]
+    page.mouse.move(x0, y0)
+    page.mouse.down()
+    page.mouse.move(x0 + size * ibox["width"], y0 + size * ibox["height"], steps=8)
+    page.mouse.up()
+    _changed(page, VH, src_vh)
+    page.wait_for_function("() => document.querySelector('.vdtf-status')"
+                           ".innerText.includes('region (')", timeout=20000)
+    return x0, y0
+
+
 def test_editor_in_a_browser(served):
     from playwright.sync_api import sync_playwright
 
@@ -166,16 +182,7 @@ def test_editor_in_a_browser(served):
             assert vh1 != vh0, "moving the opacity slider did not change the VH plot"
 
             # 2. drag a rectangle on the image: the region's VH appears in the plot
-            src_vh = _src(page, VH)
-            ibox = page.locator(IMAGE).bounding_box()
-            x0, y0 = ibox["x"] + 0.25 * ibox["width"], ibox["y"] + 0.2 * ibox["height"]
-            page.mouse.move(x0, y0)
-            page.mouse.down()
-            page.mouse.move(x0 + 0.5 * ibox["width"], y0 + 0.5 * ibox["height"], steps=8)
-            page.mouse.up()
-            _changed(page, VH, src_vh)
-            page.wait_for_function("() => document.querySelector('.vdtf-status')"
-                                   ".innerText.includes('region (')", timeout=20000)
+            x0, y0 = _drag_region(page, (0.25, 0.2), 0.5)
             page.wait_for_timeout(300)
             page.screenshot(path=ARTIFACTS / "2-region.png", full_page=True)
             img2, vh2 = image.screenshot(), vh.screenshot()
@@ -208,17 +215,8 @@ def test_editor_in_a_browser(served):
             #    the optimizer on the region's rays
             button = page.locator(".vdtf-optimize-region button, button.vdtf-optimize-region")
             assert button.first.is_disabled(), "'Optimize for region' is on without a region"
-            src_vh = _src(page, VH)
             page.locator(IMAGE).scroll_into_view_if_needed()   # clicking "Optimize" scrolled
-            ibox = page.locator(IMAGE).bounding_box()
-            x0, y0 = ibox["x"] + 0.3 * ibox["width"], ibox["y"] + 0.25 * ibox["height"]
-            page.mouse.move(x0, y0)
-            page.mouse.down()
-            page.mouse.move(x0 + 0.3 * ibox["width"], y0 + 0.3 * ibox["height"], steps=8)
-            page.mouse.up()
-            _changed(page, VH, src_vh)
-            page.wait_for_function("() => document.querySelector('.vdtf-status')"
-                                   ".innerText.includes('region (')", timeout=20000)
+            _drag_region(page, (0.3, 0.25), 0.3)
             page.wait_for_function("() => { const b = document.querySelector("
                                    "'.vdtf-optimize-region'); return b && !b.disabled; }",
                                    timeout=20000)
