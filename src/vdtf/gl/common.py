@@ -23,11 +23,12 @@ def gl_region_box(region, size):
 
 
 def set_common_uniforms(prog, resources, textures, prep, *, min_transmittance=0.0,
-                        bricked=False):
+                        bricked=False, write=True):
     """Set the uniforms of ``common.glsl`` on ``prog`` and bind the volume, extinction, region
     mask, gradient and filtered textures to their units (:data:`~vdtf.gl.bindings.TEXTURE_UNITS`).
     ``bricked``: ``textures`` are one brick's (:mod:`vdtf.gl.bricked`), made with every
-    texture the pass reads.
+    texture the pass reads; ``write=False`` (its later bricks) binds the tables the first
+    brick wrote without writing them again.
     """
     plan, volume = prep.plan, prep.volume
     cam = plan.camera
@@ -61,9 +62,9 @@ def set_common_uniforms(prog, resources, textures, prep, *, min_transmittance=0.
             prog[name].value = value
     textures.data.use(TEXTURE_UNITS["volume"])
     if "u_ext" in prog:  # image passes read the extinction from the colour table instead
-        resources.table("ext", table_extinction(prep)).use(TEXTURE_UNITS["ext"])
+        resources.table("ext", table_extinction(prep), write=write).use(TEXTURE_UNITS["ext"])
     if prep.region is not None and prep.region.mask is not None:
-        resources.mask(prep.region.mask[::-1]).use(TEXTURE_UNITS["region"])
+        resources.mask(prep.region.mask[::-1], write=write).use(TEXTURE_UNITS["region"])
     if textures.gradient is not None:
         textures.gradient.use(TEXTURE_UNITS["gradient"])
     if textures.filtered is not None:
@@ -83,7 +84,7 @@ def table_extinction(prep):
     return np.minimum(prep.extinction, 3.0e38)
 
 
-def use_color_table(resources, prep, color):
+def use_color_table(resources, prep, color, write=True):
     """Bind the colour table of an image pass: ``(r, g, b, ext[b])`` per bin.
 
     The fourth channel holds the same float32 extinction as the ``ext`` table, so that an image
@@ -91,7 +92,7 @@ def use_color_table(resources, prep, color):
     with the same arithmetic as ``optical_depth()``.
     """
     table = np.column_stack([np.asarray(color, dtype=np.float64), table_extinction(prep)])
-    resources.table("colors", table, 4).use(TEXTURE_UNITS["colors"])
+    resources.table("colors", table, 4, write=write).use(TEXTURE_UNITS["colors"])
 
 
 def image_from_rows(arr, w, h, c):

@@ -184,9 +184,9 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
         # contribution is at most T, so it would round to nothing (the current run's sum
         # may move by one unit, 2^-48 pixel). The bare pass stops at the same samples.
         min_transmittance = max(min_transmittance, 0.5 / scale)
-    set_common_uniforms(prog, resources, textures, prep, min_transmittance=min_transmittance,
-                        bricked=brick is not None)
     first = brick is None or brick["first"]
+    set_common_uniforms(prog, resources, textures, prep, min_transmittance=min_transmittance,
+                        bricked=brick is not None, write=first)
     if brick is not None:
         for name, key in (("u_tex_offset", "offset"), ("u_tex_dims", "dims"), ("u_own_lo", "lo"),
                           ("u_own_hi", "hi")):
@@ -212,17 +212,20 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
         if not image_adjoint:
             img = resources.buffer("image", 16 * w * h)
             img.bind_to_storage_buffer(STORAGE_BINDINGS["image"])
-        use_color_table(resources, prep, color)
+        use_color_table(resources, prep, color, write=first)
     if table is not None:
-        resources.table("integral_hi", table[0]).use(TEXTURE_UNITS["integral_hi"])
-        resources.table("integral_lo", table[1]).use(TEXTURE_UNITS["integral_lo"])
+        resources.table("integral_hi", table[0], write=first).use(
+            TEXTURE_UNITS["integral_hi"])
+        resources.table("integral_lo", table[1], write=first).use(
+            TEXTURE_UNITS["integral_lo"])
     if bare:
         tb = resources.buffer("trans", 8 * w * h)
         tb.bind_to_storage_buffer(STORAGE_BINDINGS["trans"])
     if weights is not None or adjoint is not None:
         sums = resources.buffer("sums", 8 * w * h)
         sums.bind_to_storage_buffer(STORAGE_BINDINGS["sums"])
-        resources.table("weights", weights if weights is not None else adjoint["w"]).use(
+        resources.table("weights", weights if weights is not None else adjoint["w"],
+                        write=first).use(
             TEXTURE_UNITS["weights"])
     copies = copies_full if "SHARED_GRAD" in d else 1
     if adjoint is not None:
@@ -230,7 +233,7 @@ def run_compute(resources, textures, prep, defines, *, histogram=False, color=No
         if first:
             grad.clear()
         grad.bind_to_storage_buffer(STORAGE_BINDINGS["grad"])
-        resources.table("dtau", adjoint["dtau"]).use(TEXTURE_UNITS["dtau"])
+        resources.table("dtau", adjoint["dtau"], write=first).use(TEXTURE_UNITS["dtau"])
         if image_adjoint:
             cot = resources.buffer("cotangent", 16 * w * h)
             if first:

@@ -79,12 +79,17 @@ class Resources:
                     self.vaos.pop(vkey).release()
                 obj.release()
 
-    def table(self, name, values, components=1):
-        """A ``(N x 1)`` float32 texture holding ``values`` ``(N,)`` or ``(N, components)``."""
+    def table(self, name, values, components=1, write=True):
+        """A ``(N x 1)`` float32 texture holding ``values`` ``(N,)`` or ``(N, components)``.
+        ``write=False``: the texture as it is, where it exists (a later brick of a bricked
+        pass, whose first brick wrote the same values)."""
         values = np.ascontiguousarray(values, dtype=np.float32)
         n = values.shape[0]
         key = (name, n, components)
         tex = self.tables.pop(key, None)
+        if tex is not None and not write:
+            self.tables[key] = tex
+            return tex
         if tex is None:
             tex = self.ctx.texture((n, 1), components, dtype="f4")
             tex.filter = (_NEAREST, _NEAREST)
@@ -93,11 +98,15 @@ class Resources:
         tex.write(values.tobytes())
         return tex
 
-    def mask(self, mask):
-        """A ``(W x H)`` R8UI texture of a boolean ``(H, W)`` mask given in GL row order."""
+    def mask(self, mask, write=True):
+        """A ``(W x H)`` R8UI texture of a boolean ``(H, W)`` mask given in GL row order
+        (``write`` as :meth:`table`)."""
         h, w = mask.shape
         key = ("mask", w, h)
         tex = self.tables.pop(key, None)
+        if tex is not None and not write:
+            self.tables[key] = tex
+            return tex
         if tex is None:
             tex = self.ctx.texture((w, h), 1, dtype="u1")
             tex.filter = (_NEAREST, _NEAREST)
