@@ -43,7 +43,7 @@ from .textures import PAIR_FORMATS, TEX_FORMAT, VolumeTextures, rebase_on_upload
 from .textures import format_bytes as _mib
 
 __all__ = ["Brick", "BrickLayout", "brick_layout", "brick_edge", "BrickedTextures",
-           "run_bricks", "read_block", "MIN_BRICK_EDGE", "APRON_LOW", "APRON_HIGH"]
+           "run_bricks", "MIN_BRICK_EDGE", "APRON_LOW", "APRON_HIGH"]
 
 #: Ghost voxels a brick's texture holds below its first owner key and above its last.
 APRON_LOW = 1
@@ -193,15 +193,6 @@ def brick_edge(volume, budget, *, extra=0, max_size=None, max_layers=None, resid
     return edge
 
 
-def read_block(volume, block):
-    """``volume.data[block]`` as a C-contiguous array, read block-wise from a lazy volume
-    (``Volume.read_block``) without loading the rest."""
-    reader = getattr(volume, "read_block", None)
-    if reader is not None and getattr(volume, "is_lazy", False):
-        return np.ascontiguousarray(reader(block))
-    return np.ascontiguousarray(volume.data[block])
-
-
 class BrickedTextures:
     """What a renderer holds for a volume that goes up brick by brick: the layout and the
     bricks' textures resident at the moment (least recently used first out, within the budget).
@@ -317,7 +308,7 @@ class BrickedTextures:
             self._resident.move_to_end(brick.index)
             return tex
         vol = self._volume
-        data = read_block(vol, brick.block)
+        data = np.ascontiguousarray(vol.read_block(brick.block))  # from its store if lazy
         spacing = np.asarray(vol.spacing, dtype=np.float64)
         origin = np.asarray(vol.origin, dtype=np.float64) + np.asarray(brick.start) * spacing
         sub = Volume(data, spacing=spacing, origin=origin, value_range=vol.value_range)

@@ -149,12 +149,10 @@ def rebase_scale(volume):
 
 
 def source_slab(volume, z0, z1):
-    """The voxels ``z0 .. z1 − 1`` of ``volume`` as an array, read from its store for a lazy
-    volume (``Volume.read_block``) and a view of ``Volume.data`` otherwise."""
-    if getattr(volume, "is_lazy", False):
-        ny, nx = volume.shape[1:]
-        return np.asarray(volume.read_block((slice(z0, z1), slice(0, ny), slice(0, nx))))
-    return volume.data[z0:z1]
+    """The voxels ``z0 .. z1 − 1`` of ``volume`` (``Volume.read_block``: from its store for a
+    lazy volume, a view of ``Volume.data`` otherwise)."""
+    ny, nx = volume.shape[1:]
+    return volume.read_block((slice(z0, z1), slice(0, ny), slice(0, nx)))
 
 
 def rebased_slab(volume, z0, z1, scale):

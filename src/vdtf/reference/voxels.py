@@ -90,7 +90,8 @@ class BrickedVoxels:
         lo = [k * e for k in b]
         hi = [min((k + 1) * e, n) for k, n in zip(b, self.shape)]
         if kind == "values":
-            arr = _read(vol, tuple(slice(a, z) for a, z in zip(lo, hi)))
+            block = tuple(slice(a, z) for a, z in zip(lo, hi))
+            arr = np.ascontiguousarray(vol.read_block(block))
         else:  # central differences need one voxel more on each side
             alo = [max(a - 1, 0) for a in lo]
             ahi = [min(z + 1, n) for z, n in zip(hi, self.shape)]
@@ -133,13 +134,6 @@ class BrickedVoxels:
         return out
 
 
-def _read(volume, block):
-    reader = getattr(volume, "read_block", None)
-    if reader is not None and getattr(volume, "is_lazy", False):
-        return np.ascontiguousarray(reader(block))
-    return np.ascontiguousarray(volume.data[block])
-
-
 def _derived(volume, kind, block):
     """The shading gradient or the normalized gradient magnitude of a block of ``volume``
     (computed on the block, exact in its interior)."""
@@ -147,7 +141,8 @@ def _derived(volume, kind, block):
     from ..volume import Volume
 
     spacing = np.asarray(volume.spacing, dtype=np.float64)
-    sub = Volume(_read(volume, block), spacing=spacing, value_range=volume.value_range)
+    sub = Volume(np.ascontiguousarray(volume.read_block(block)), spacing=spacing,
+                 value_range=volume.value_range)
     if kind == "gradient":
         return gradient_field(sub)
     sub.gradient_range = volume.gradient_range
