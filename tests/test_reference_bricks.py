@@ -74,9 +74,17 @@ def test_bricked_voxels_read_each_brick_within_the_budget():
 
 
 def test_within_the_budget_the_array_is_read():
+    # at the volume's own size the array is read directly; a byte less and it goes to bricks,
+    # whose values are the array's
+    from vdtf.reference.voxels import source
+
     vol = _volume()
+    flat = np.arange(0, vol.data.size, 7)
     with memory_budget(vol.nbytes):
-        reader = voxel_reader(vol)
-    assert getattr(reader, "__self__", None) is not None  # the array's own __getitem__
+        assert source(vol) is None
+        direct = voxel_reader(vol)(flat)
+    with memory_budget(vol.nbytes - 1):
+        assert isinstance(source(vol), BrickedVoxels)
+        np.testing.assert_array_equal(voxel_reader(vol)(flat), direct)
     with pytest.raises(TypeError, match="memory_budget"):
         ReferenceRenderer(memory_budget="lots")
